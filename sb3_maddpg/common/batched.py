@@ -1,0 +1,127 @@
+"""Networks batched over agents: one module holds every agent's network.
+
+Each layer stores its weights as ``(n_members, in, out)`` and runs one ``baddbmm`` for all
+members, so a forward or backward pass serves every agent at once instead of a Python loop
+over agents. A member is an agent (or, with policy ensembles, an agent's sub-policy). Adam is
+elementwise, so one optimizer over the batched parameters keeps each member's state
+separate; gradient-norm clipping is done per member by :func:`clip_grad_norm_per_member`.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Iterable, Sequence
+
+import torch as th
+from torch import nn
+
+
+class BatchedLinear(nn.Module):
+    """``n_members`` independent linear layers evaluated in one batched matmul.
+
+    :param n_members: number of independent layers
+    :param in_features: input size of each layer
+    :param out_features: output size of each layer
+    """
+
+    def __init__(self, n_members: int, in_features: int, out_features: int) -> None:
+        super().__init__()
+        self.n_members, self.in_features, self.out_features = n_members, in_features, out_features
+        self.weight = nn.Parameter(th.empty(n_members, in_features, out_features))
+        self.bias = nn.Parameter(th.empty(n_members, 1, out_features))
+        self.reset_parameters()
+
+    def reset_parameters(self) -> None:
+        # nn.Linear's initialisation (kaiming_uniform with a=sqrt(5) is U(-1/sqrt(fan_in), 1/sqrt(fan_in))),
+        # written out because init.kaiming_uniform_ would read the member axis as part of the fan-in.
+        bound = 1.0 / math.sqrt(self.in_features) if self.in_features > 0 else 0.0
+        nn.init.uniform_(self.weight, -bound, bound)
+        nn.init.uniform_(self.bias, -bound, bound)
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        """:param x: ``(n_members, batch, in_features)``
+        :return: ``(n_members, batch, out_features)``"""
+        return th.baddbmm(self.bias, x, self.weight)
+
+    def extra_repr(self) -> str:
+        return f"n_members={self.n_members}, in_features={self.in_features}, out_features={self.out_features}"
+
+
+class BatchedMLP(nn.Sequential):
+    """An MLP per member, all members evaluated together.
+
+    :param n_members: number of independent networks
+    :param in_features: input size
+    :param hidden_sizes: sizes of the hidden layers
+    :param out_features: output size (no activation on the output)
+    :param activation_fn: activation class between layers
+    """
+
+    def __init__(
+        self,
+        n_members: int,
+        in_features: int,
+        hidden_sizes: Sequence[int],
+        out_features: int,
+        activation_fn: type[nn.Module] = nn.ReLU,
+    ) -> None:
+        layers: list[nn.Module] = []
+        sizes = [in_features, *hidden_sizes]
+        for size_in, size_out in itertools.pairwise(sizes):
+            layers += [BatchedLinear(n_members, size_in, size_out), activation_fn()]
+        layers.append(BatchedLinear(n_members, sizes[-1], out_features))
+        super().__init__(*layers)
+        self.n_members = n_members
+
+
+class BranchedCritic(nn.Module):
+    """A critic with separate state and action branches, concatenated before the head.
+
+    The rover seed's critic: ``tanh(W_s s)`` and ``tanh(W_a a)`` (``branch_size`` each),
+    concatenated, then ``hidden_sizes`` and a scalar output.
+
+    :param n_members: number of independent critics
+    :param obs_features: size of the state part of the critic input (the first columns)
+    :param act_features: size of the action part (the remaining columns)
+    :param branch_size: width of each branch
+    :param hidden_sizes: hidden layers after the concatenation
+    :param activation_fn: activation class
+    """
+
+    def __init__(
+        self,
+        n_members: int,
+        obs_features: int,
+        act_features: int,
+        branch_size: int = 512,
+        hidden_sizes: Sequence[int] = (),
+        activation_fn: type[nn.Module] = nn.Tanh,
+    ) -> None:
+        super().__init__()
+        self.obs_features = obs_features
+        self.obs_branch = nn.Sequential(BatchedLinear(n_members, obs_features, branch_size), activation_fn())
+        self.act_branch = nn.Sequential(BatchedLinear(n_members, act_features, branch_size), activation_fn())
+        self.head = BatchedMLP(n_members, 2 * branch_size, hidden_sizes, 1, activation_fn)
+        self.n_members = n_members
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        obs, act = x[..., : self.obs_features], x[..., self.obs_features :]
+        return self.head(th.cat([self.obs_branch(obs), self.act_branch(act)], dim=-1))
+
+
+def clip_grad_norm_per_member(parameters: Iterable[nn.Parameter], max_norm: float) -> th.Tensor:
+    """Clip the gradient norm of each member separately (the paper clips each agent's gradient).
+
+    Every parameter must carry the member axis first. Returns the norms before clipping.
+
+    :param parameters: batched parameters with gradients
+    :param max_norm: the largest gradient norm each member keeps
+    """
+    grads = [p.grad for p in parameters if p.grad is not None]
+    squared = th.stack([g.pow(2).flatten(1).sum(dim=1) for g in grads]).sum(dim=0)
+    norms = squared.sqrt()
+    scale = (max_norm / (norms + 1e-6)).clamp(max=1.0)
+    for g in grads:
+        g.mul_(scale.view(-1, *([1] * (g.dim() - 1))))
+    return norms

@@ -1,0 +1,133 @@
+"""The replay buffer shared by MADDPG and IDDPG."""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.vec_env import VecNormalize
+
+
+class MultiAgentReplayBufferSamples(NamedTuple):
+    """A batch of joint transitions. ``B`` is the batch size, ``N`` the number of agents.
+
+    ``dones`` and ``rewards`` are the team's (``(B, 1)``), as in SB3; ``agent_dones`` say
+    whether each agent's value must not be bootstrapped (a termination, never a time limit).
+    """
+
+    observations: th.Tensor  # (B, N, obs_dim)
+    actions: th.Tensor  # (B, N * act_dim) continuous, (B, N) discrete indices
+    next_observations: th.Tensor  # (B, N, obs_dim)
+    dones: th.Tensor  # (B, 1)
+    rewards: th.Tensor  # (B, 1)
+    agent_rewards: th.Tensor  # (B, N)
+    agent_dones: th.Tensor  # (B, N)
+    states: th.Tensor | None  # (B, state_dim), the env's global state, when stored
+    next_states: th.Tensor | None
+    discounts: th.Tensor | None = None  # SB3's n-step field; always None here
+
+
+class MultiAgentReplayBuffer(ReplayBuffer):
+    """A :class:`~stable_baselines3.common.buffers.ReplayBuffer` that also keeps each agent's
+    reward and termination (from the ``agent_rewards`` / ``agent_terminations`` infos of
+    :class:`~sb3_maddpg.envs.JointEnv`) and, optionally, the env's global state.
+
+    Every agent's transition sits at the same index, so one sample draws the same time steps
+    for all agents (as in the paper's synchronised per-agent buffers).
+
+    :param buffer_size: maximum number of transitions
+    :param observation_space: the joint observation space ``Box(N, obs_dim)``
+    :param action_space: the joint action space
+    :param device: where sampled tensors go
+    :param n_envs: number of parallel envs
+    :param optimize_memory_usage: store each observation once (SB3's memory-efficient variant)
+    :param handle_timeout_termination: treat time-limit truncations as non-terminal
+    :param n_agents: number of agents (defaults to the observation space's first axis)
+    :param state_dim: size of the env's global state to store from ``info["state"]`` /
+        ``info["next_state"]``; ``None`` stores none
+    """
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        device: th.device | str = "auto",
+        n_envs: int = 1,
+        optimize_memory_usage: bool = False,
+        handle_timeout_termination: bool = True,
+        n_agents: int | None = None,
+        state_dim: int | None = None,
+    ) -> None:
+        if optimize_memory_usage:
+            # SB3 refuses this together with timeouts; agent_dones keep terminations apart from truncations anyway.
+            handle_timeout_termination = False
+        super().__init__(
+            buffer_size,
+            observation_space,
+            action_space,
+            device=device,
+            n_envs=n_envs,
+            optimize_memory_usage=optimize_memory_usage,
+            handle_timeout_termination=handle_timeout_termination,
+        )
+        self.n_agents = int(n_agents if n_agents is not None else observation_space.shape[0])
+        self.state_dim = state_dim
+        self.agent_rewards = np.zeros((self.buffer_size, self.n_envs, self.n_agents), dtype=np.float32)
+        self.agent_dones = np.zeros((self.buffer_size, self.n_envs, self.n_agents), dtype=np.float32)
+        if state_dim is not None:
+            self.states = np.zeros((self.buffer_size, self.n_envs, state_dim), dtype=np.float32)
+            self.next_states = np.zeros((self.buffer_size, self.n_envs, state_dim), dtype=np.float32)
+
+    def add(
+        self,
+        obs: np.ndarray,
+        next_obs: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        pos = self.pos
+        for env_idx, info in enumerate(infos):
+            agent_rewards = info.get("agent_rewards")
+            if agent_rewards is None:
+                # Not a JointEnv: every agent gets the team reward and the team's termination.
+                self.agent_rewards[pos, env_idx] = reward[env_idx]
+                timeout = float(info.get("TimeLimit.truncated", False))
+                self.agent_dones[pos, env_idx] = float(done[env_idx]) * (1.0 - timeout)
+            else:
+                self.agent_rewards[pos, env_idx] = agent_rewards
+                self.agent_dones[pos, env_idx] = info["agent_terminations"]
+            if self.state_dim is not None:
+                self.states[pos, env_idx] = info["state"]
+                self.next_states[pos, env_idx] = info["next_state"]
+        super().add(obs, next_obs, action, reward, done, infos)
+
+    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> MultiAgentReplayBufferSamples:
+        # Re-implemented whole: SB3 draws the env indices inside, and every extra array needs the same ones.
+        # The global generator, as in SB3: its seed is set by the algorithm's `seed`.
+        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))  # noqa: NPY002
+        if self.optimize_memory_usage:
+            next_obs = self.observations[(batch_inds + 1) % self.buffer_size, env_indices]
+        else:
+            next_obs = self.next_observations[batch_inds, env_indices]
+        # VecNormalize scales the team reward; the same scale serves each agent's reward.
+        data = (
+            self._normalize_obs(self.observations[batch_inds, env_indices], env),
+            self.actions[batch_inds, env_indices],
+            self._normalize_obs(next_obs, env),
+            (self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])).reshape(-1, 1),
+            self._normalize_reward(self.rewards[batch_inds, env_indices].reshape(-1, 1), env),
+            self._normalize_reward(self.agent_rewards[batch_inds, env_indices], env),
+            self.agent_dones[batch_inds, env_indices],
+        )
+        tensors = tuple(map(self.to_torch, data))
+        if self.state_dim is None:
+            return MultiAgentReplayBufferSamples(*tensors, None, None)
+        states = self.to_torch(self.states[batch_inds, env_indices])
+        next_states = self.to_torch(self.next_states[batch_inds, env_indices])
+        return MultiAgentReplayBufferSamples(*tensors, states, next_states)

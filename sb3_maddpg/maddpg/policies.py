@@ -1,0 +1,241 @@
+"""MADDPG's policy: every agent's actor and centralised critic, batched over agents."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch as th
+import torch.nn.functional as F
+from gymnasium import spaces
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from torch import nn
+
+from sb3_maddpg.common.batched import BatchedMLP, BranchedCritic
+from sb3_maddpg.common.gumbel import MASKED_LOGIT, sample_categorical, sample_gumbel_softmax
+from sb3_maddpg.envs.joint_env import AgentSpec
+
+CRITIC_INPUTS = ("auto", "observations", "state")
+
+
+def _split_net_arch(net_arch: list[int] | dict[str, list[int]] | None) -> tuple[list[int], list[int]]:
+    if net_arch is None:
+        return [64, 64], [64, 64]
+    if isinstance(net_arch, dict):
+        return list(net_arch.get("pi", [64, 64])), list(net_arch.get("qf", [64, 64]))
+    return list(net_arch), list(net_arch)
+
+
+class MADDPGPolicy(BasePolicy):
+    """Decentralised actors ``mu_i(o_i)`` and critics ``Q_i(x, a_1..a_N)`` for all agents.
+
+    The N actors form one :class:`~sb3_maddpg.common.batched.BatchedMLP` (and so do the N
+    critics), so action selection and every update are one pass per network group.
+    Observations arrive padded as ``(batch, N, max_obs_dim)``; padded action dims are masked
+    to zero (continuous) or to zero probability (discrete).
+
+    :param observation_space: the joint observation space ``Box(N, max_obs_dim)``
+    :param action_space: the joint action space ``Box(N, max_act_dim)`` or ``MultiDiscrete``
+    :param lr_schedule: learning-rate schedule (the same for actors and critics)
+    :param agent_spec: the agents' true sizes; inferred from the spaces when ``None``
+    :param net_arch: hidden sizes, a list for both networks or ``dict(pi=[...], qf=[...])``
+    :param activation_fn: activation between hidden layers
+    :param critic_branch_size: when set, each critic has separate state and action branches of
+        this width, concatenated before ``qf`` (the rover seed's critic)
+    :param critic_input: what the centralised critic sees besides the actions: ``"observations"``
+        (all agents' observations, the paper's ``x``), ``"state"`` (the env's global state) or
+        ``"auto"`` (the state when the env offers one)
+    :param observation_encoder: a module mapping ``(..., obs_dim)`` observations to features
+        (for example a pretrained :mod:`~sb3_maddpg.common.autoencoder` encoder), applied for
+        every agent before the actor and the critic; ``None`` uses the raw observations
+    :param train_encoder: fine-tune the encoder with the actor's loss (else it stays frozen)
+    :param optimizer_class: optimizer class for actors and critics
+    :param optimizer_kwargs: extra optimizer arguments
+    """
+
+    centralised_critic = True
+
+    def __init__(
+        self,
+        observation_space: spaces.Box,
+        action_space: spaces.Box | spaces.MultiDiscrete,
+        lr_schedule: Schedule,
+        agent_spec: AgentSpec | None = None,
+        net_arch: list[int] | dict[str, list[int]] | None = None,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        critic_branch_size: int | None = None,
+        critic_input: str = "auto",
+        observation_encoder: nn.Module | None = None,
+        train_encoder: bool = False,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
+        optimizer_kwargs: dict[str, Any] | None = None,
+    ) -> None:
+        super().__init__(
+            observation_space,
+            action_space,
+            optimizer_class=optimizer_class,
+            optimizer_kwargs=optimizer_kwargs,
+            squash_output=isinstance(action_space, spaces.Box),
+        )
+        if critic_input not in CRITIC_INPUTS:
+            raise ValueError(f"critic_input must be one of {CRITIC_INPUTS}, got {critic_input!r}.")
+        self.agent_spec = agent_spec or AgentSpec.from_spaces(observation_space, action_space)
+        self.net_arch, self.activation_fn = net_arch, activation_fn
+        self.critic_branch_size, self.critic_input = critic_branch_size, critic_input
+        self.observation_encoder, self.train_encoder = observation_encoder, train_encoder
+        self.discrete = self.agent_spec.discrete
+        self.n_agents, self.act_dim = self.agent_spec.n_agents, self.agent_spec.max_act_dim
+        if observation_encoder is not None:
+            observation_encoder.requires_grad_(train_encoder)
+        act_mask = th.zeros(self.n_agents, self.act_dim, dtype=th.bool)
+        for i, dim in enumerate(self.agent_spec.act_dims):
+            act_mask[i, :dim] = True
+        self.register_buffer("act_mask", act_mask)
+        self._build(lr_schedule)
+
+    @classmethod
+    def critic_uses_state(cls, agent_spec: AgentSpec, critic_input: str = "auto") -> bool:
+        """Whether the critics read the env's global state (which the replay buffer must then keep)."""
+        has_state = agent_spec.state_dim is not None
+        if critic_input == "state" and not has_state:
+            raise ValueError(
+                "critic_input='state' but the env offers no global state (no state_space/state()): "
+                "use critic_input='observations'."
+            )
+        return cls.centralised_critic and (critic_input == "state" or (critic_input == "auto" and has_state))
+
+    @property
+    def uses_state(self) -> bool:
+        return self.critic_uses_state(self.agent_spec, self.critic_input)
+
+    @property
+    def feature_dim(self) -> int:
+        if self.observation_encoder is None:
+            return self.agent_spec.max_obs_dim
+        return int(self.observation_encoder.latent_dim)
+
+    def critic_context_dim(self) -> int:
+        if not self.centralised_critic:
+            return self.feature_dim
+        if self.uses_state:
+            return int(self.agent_spec.state_dim)
+        return self.n_agents * self.feature_dim
+
+    def critic_action_dim(self) -> int:
+        return self.n_agents * self.act_dim if self.centralised_critic else self.act_dim
+
+    def _build(self, lr_schedule: Schedule) -> None:
+        pi_arch, qf_arch = _split_net_arch(self.net_arch)
+        self.actor = self._make_actor(pi_arch)
+        self.actor_target = self._make_actor(pi_arch)
+        self.actor_target.load_state_dict(self.actor.state_dict())
+        self.critic = self._make_critic(qf_arch)
+        self.critic_target = self._make_critic(qf_arch)
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        actor_params = list(self.actor.parameters())
+        if self.observation_encoder is not None and self.train_encoder:
+            actor_params += list(self.observation_encoder.parameters())
+        self.actor.optimizer = self.optimizer_class(actor_params, lr=lr_schedule(1), **self.optimizer_kwargs)
+        self.critic.optimizer = self.optimizer_class(
+            self.critic.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+        )
+        self.actor_target.requires_grad_(False)
+        self.critic_target.requires_grad_(False)
+
+    def _make_actor(self, hidden: list[int]) -> BatchedMLP:
+        return BatchedMLP(self.n_agents, self.feature_dim, hidden, self.act_dim, self.activation_fn)
+
+    def _make_critic(self, hidden: list[int]) -> nn.Module:
+        context, actions = self.critic_context_dim(), self.critic_action_dim()
+        if self.critic_branch_size is not None:
+            return BranchedCritic(self.n_agents, context, actions, self.critic_branch_size, hidden, self.activation_fn)
+        return BatchedMLP(self.n_agents, context + actions, hidden, 1, self.activation_fn)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            agent_spec=self.agent_spec,
+            net_arch=self.net_arch,
+            activation_fn=self.activation_fn,
+            critic_branch_size=self.critic_branch_size,
+            critic_input=self.critic_input,
+            observation_encoder=self.observation_encoder,
+            train_encoder=self.train_encoder,
+            optimizer_class=self.optimizer_class,
+            optimizer_kwargs=self.optimizer_kwargs,
+        )
+        return data
+
+    # -- the pieces train() is written with -------------------------------------------------
+    def features(self, obs: th.Tensor) -> th.Tensor:
+        """``(B, N, obs_dim)`` observations to the per-agent inputs ``(B, N, feature_dim)``."""
+        if self.observation_encoder is None:
+            return obs
+        with th.set_grad_enabled(self.train_encoder and th.is_grad_enabled()):
+            return self.observation_encoder(obs)
+
+    def actor_outputs(self, actor: nn.Module, features: th.Tensor) -> th.Tensor:
+        """Pre-activation actor outputs ``(N, B, act_dim)``: logits, or the input of the tanh."""
+        return actor(features.transpose(0, 1))
+
+    def differentiable_actions(self, outputs: th.Tensor, temperature: float, estimator: str) -> th.Tensor:
+        """Actions the critic can differentiate through, ``(N, B, act_dim)``, padded dims zero."""
+        if self.discrete:
+            logits = outputs.masked_fill(~self.act_mask[:, None], MASKED_LOGIT)
+            return sample_gumbel_softmax(logits, temperature, estimator)
+        return th.tanh(outputs) * self.act_mask[:, None]
+
+    def buffer_actions(self, actions: th.Tensor) -> th.Tensor:
+        """Replay-buffer actions to the critic's encoding ``(B, N, act_dim)``: one-hot or masked [-1, 1]."""
+        if self.discrete:
+            return F.one_hot(actions.long(), self.act_dim).to(th.float32)
+        return actions.view(-1, self.n_agents, self.act_dim) * self.act_mask
+
+    def critic_context(self, features: th.Tensor, states: th.Tensor | None) -> th.Tensor:
+        """What each critic sees besides the actions, ``(N, B, context_dim)``."""
+        if not self.centralised_critic:
+            return features.transpose(0, 1)
+        context = states if self.uses_state else features.flatten(1)
+        return context.unsqueeze(0).expand(self.n_agents, -1, -1)
+
+    def q_values(
+        self,
+        critic: nn.Module,
+        context: th.Tensor,
+        actions: th.Tensor,
+        own_actions: th.Tensor | None = None,
+    ) -> th.Tensor:
+        """Every agent's Q-value ``(N, B)``.
+
+        :param critic: ``self.critic`` or ``self.critic_target``
+        :param context: from :meth:`critic_context`
+        :param actions: the joint action ``(B, N, act_dim)`` all critics see
+        :param own_actions: ``(N, B, act_dim)``: when given, critic ``i`` sees ``own_actions[i]``
+            in agent ``i``'s slot instead (the actor update's ``a_i = mu_i(o_i)``)
+        """
+        if not self.centralised_critic:
+            critic_actions = actions.transpose(0, 1) if own_actions is None else own_actions
+        elif own_actions is None:
+            critic_actions = actions.flatten(1).unsqueeze(0).expand(self.n_agents, -1, -1)
+        else:
+            own_slot = th.eye(self.n_agents, dtype=th.bool, device=actions.device).view(self.n_agents, 1, -1, 1)
+            joint = th.where(own_slot, own_actions.transpose(0, 1).unsqueeze(0), actions.unsqueeze(0))
+            critic_actions = joint.flatten(2)
+        return critic(th.cat([context, critic_actions], dim=-1)).squeeze(-1)
+
+    # -- SB3's interface ----------------------------------------------------------------------
+    def forward(self, observation: th.Tensor, deterministic: bool = True) -> th.Tensor:
+        return self._predict(observation, deterministic=deterministic)
+
+    def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> th.Tensor:
+        outputs = self.actor_outputs(self.actor, self.features(observation.float())).transpose(0, 1)
+        if not self.discrete:
+            # Exploration noise is added by the algorithm, as in SB3's TD3.
+            return th.tanh(outputs) * self.act_mask
+        logits = outputs.masked_fill(~self.act_mask, MASKED_LOGIT)
+        return logits.argmax(dim=-1) if deterministic else sample_categorical(logits)
+
+    def set_training_mode(self, mode: bool) -> None:
+        self.actor.train(mode)
+        self.critic.train(mode)
+        self.training = mode

@@ -1,0 +1,116 @@
+"""MADDPG and IDDPG as SB3 algorithms: building, batching, and the update itself."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from conftest import SPEAKER_LISTENER, SPREAD
+
+from sb3_maddpg import IDDPG, MADDPG
+from sb3_maddpg.iddpg import IDDPGPolicy
+from sb3_maddpg.maddpg import MADDPGPolicy
+
+FAST = dict(learning_starts=50, batch_size=32, buffer_size=2000, seed=0)
+
+
+@pytest.mark.parametrize("algo", [MADDPG, IDDPG])
+def test_learn_and_predict(algo, continuous):
+    env = gym.make(SPEAKER_LISTENER, continuous_actions=continuous)
+    model = algo("MlpPolicy", env, **FAST).learn(150)
+    obs, _ = env.reset(seed=1)
+    action, _ = model.predict(obs, deterministic=True)
+    assert action.shape == env.action_space.shape
+    assert env.action_space.contains(action.astype(env.action_space.dtype))
+    batch_action, _ = model.predict(np.stack([obs, obs]), deterministic=True)
+    assert batch_action.shape == (2, *env.action_space.shape)
+
+
+def test_string_env_id_and_policy_classes():
+    model = MADDPG("MlpPolicy", SPREAD, **FAST)
+    assert isinstance(model.policy, MADDPGPolicy) and model.agent_spec.n_agents == 3
+    assert isinstance(IDDPG("MlpPolicy", SPREAD, **FAST).policy, IDDPGPolicy)
+
+
+def test_one_module_holds_every_agent():
+    model = MADDPG("MlpPolicy", SPREAD, **FAST)
+    first = model.policy.actor[0]
+    assert first.weight.shape[0] == 3
+    # Centralised critic: all observations (or the state) and all actions; IDDPG's: its own only.
+    critic_in = model.policy.critic[0].weight.shape[1]
+    assert critic_in == 3 * 18 + 3 * 5
+    local = IDDPG("MlpPolicy", SPREAD, **FAST).policy.critic[0].weight.shape[1]
+    assert local == 18 + 5
+
+
+def test_padded_action_dims_are_masked():
+    env = gym.make(SPEAKER_LISTENER, continuous_actions=True)
+    model = MADDPG("MlpPolicy", env, **FAST)
+    obs = th.as_tensor(env.reset(seed=0)[0])[None]
+    speaker_action = model.policy._predict(obs)[0, 0]
+    assert th.all(speaker_action[3:] == 0)  # the speaker has 3 action dims, padded to 5
+    discrete = MADDPG("MlpPolicy", gym.make(SPEAKER_LISTENER, continuous_actions=False), **FAST)
+    for _ in range(20):
+        assert discrete.predict(obs.numpy()[0], deterministic=False)[0][0] < 3
+
+
+def test_actor_update_sees_own_action_in_own_slot_only():
+    model = MADDPG("MlpPolicy", SPREAD, policy_kwargs=dict(critic_input="observations"), **FAST)
+    policy = model.policy
+    obs = th.randn(4, 3, 18)
+    actions = th.zeros(4, 3, 5)
+    own = th.ones(3, 4, 5, requires_grad=True)
+    context = policy.critic_context(obs, None)
+    q = policy.q_values(policy.critic, context, actions, own_actions=own)
+    q[1].sum().backward()
+    # Critic 1's value depends on agent 1's own action only, not on the others' policy actions.
+    assert own.grad[1].abs().sum() > 0 and own.grad[[0, 2]].abs().sum() == 0
+
+
+def test_train_changes_every_agents_networks_and_tracks_targets():
+    model = MADDPG("MlpPolicy", SPREAD, **FAST).learn(100)
+    before = {k: v.clone() for k, v in model.policy.state_dict().items()}
+    model.train(gradient_steps=5, batch_size=32)
+    after = model.policy.state_dict()
+    for name in ("actor.0.weight", "critic.0.weight", "actor_target.0.weight", "critic_target.0.weight"):
+        changed = (after[name] - before[name]).flatten(1).abs().sum(1)
+        assert th.all(changed > 0), name  # every agent's slice moved
+    # Polyak: the target moved by about tau of the gap.
+    gap = before["actor.0.weight"] - before["actor_target.0.weight"]
+    moved = after["actor_target.0.weight"] - before["actor_target.0.weight"]
+    assert moved.abs().sum() < gap.abs().sum()
+
+
+def test_temperature_schedule_is_applied_logged_and_saved(tmp_path):
+    env = gym.make(SPEAKER_LISTENER, continuous_actions=False)
+    model = MADDPG("MlpPolicy", env, gumbel_temperature="lin_1.0_0.5", gumbel_estimator="straight_through", **FAST)
+    assert model.temperature == 1.0
+    model.learn(200)
+    assert model.temperature == pytest.approx(0.5, abs=0.01)
+    model.save(tmp_path / "m")
+    loaded = MADDPG.load(tmp_path / "m")
+    assert loaded.gumbel_temperature == "lin_1.0_0.5" and loaded.temperature_schedule(0.0) == pytest.approx(0.5)
+
+
+def test_ou_noise_and_explicit_noise():
+    from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+    model = MADDPG("MlpPolicy", SPREAD, noise_type="ornstein-uhlenbeck", exploration_noise=0.3, **FAST)
+    assert isinstance(model.action_noise, OrnsteinUhlenbeckActionNoise) and model.action_noise().shape == (3, 5)
+    noise = NormalActionNoise(np.zeros((3, 5)), np.full((3, 5), 0.2))
+    assert MADDPG("MlpPolicy", SPREAD, action_noise=noise, **FAST).action_noise is noise
+
+
+def test_heterogeneous_net_arch_and_branched_critic():
+    model = MADDPG(
+        "MlpPolicy", SPREAD, policy_kwargs=dict(net_arch=dict(pi=[32], qf=[16, 16]), critic_branch_size=8), **FAST
+    )
+    assert model.policy.actor[0].weight.shape == (3, 18, 32)
+    model.learn(80)
+
+
+def test_seeded_runs_are_identical():
+    def run():
+        model = MADDPG("MlpPolicy", SPREAD, **FAST).learn(120)
+        return th.cat([p.flatten() for p in model.policy.parameters()])
+
+    assert th.equal(run(), run())

@@ -1,0 +1,88 @@
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+from sb3_maddpg.common.buffers import MultiAgentReplayBuffer, MultiAgentReplayBufferSamples
+
+OBS = spaces.Box(-1, 1, (3, 4), np.float32)
+ACT = spaces.Box(-1, 1, (3, 2), np.float32)
+
+
+def _info(rewards, terms, truncated=False):
+    return {"agent_rewards": np.asarray(rewards, np.float32), "agent_terminations": np.asarray(terms),
+            "TimeLimit.truncated": truncated}
+
+
+def _fill(buffer, n_steps, n_envs):
+    for t in range(n_steps):
+        obs = np.full((n_envs, 3, 4), t, np.float32)
+        infos = [_info([t, -t, 10 * t + e], [False, t % 2 == 1, False]) for e in range(n_envs)]
+        buffer.add(obs, obs + 1, np.full((n_envs, 3, 2), 0.5, np.float32), np.full(n_envs, t, np.float32),
+                   np.zeros(n_envs), infos)
+
+
+@pytest.mark.parametrize("n_envs", [1, 3])
+def test_stores_per_agent_rewards_and_terminations(n_envs):
+    buffer = MultiAgentReplayBuffer(100, OBS, ACT, device="cpu", n_envs=n_envs)
+    _fill(buffer, 10, n_envs)
+    np.random.seed(0)
+    batch = buffer.sample(64)
+    assert isinstance(batch, MultiAgentReplayBufferSamples)
+    assert batch.observations.shape == (64, 3, 4) and batch.actions.shape == (64, 6)
+    assert batch.agent_rewards.shape == (64, 3) and batch.agent_dones.shape == (64, 3)
+    t = batch.observations[:, 0, 0]
+    # The same index is drawn for every agent and every array.
+    assert th.equal(batch.next_observations[:, 0, 0], t + 1)
+    assert th.equal(batch.agent_rewards[:, 0], t) and th.equal(batch.agent_rewards[:, 1], -t)
+    assert th.equal(batch.agent_dones[:, 1], (t % 2 == 1).float())
+    assert batch.agent_dones[:, [0, 2]].sum() == 0
+    assert batch.states is None
+
+
+def test_timeouts_are_not_terminations():
+    buffer = MultiAgentReplayBuffer(10, OBS, ACT, device="cpu")
+    obs = np.zeros((1, 3, 4), np.float32)
+    buffer.add(obs, obs, np.zeros((1, 6)), np.zeros(1), np.ones(1), [_info([0, 0, 0], [False] * 3, truncated=True)])
+    batch = buffer.sample(4)
+    assert batch.dones.sum() == 0 and batch.agent_dones.sum() == 0
+
+
+def test_plain_env_infos_fall_back_to_the_team_reward():
+    buffer = MultiAgentReplayBuffer(10, OBS, ACT, device="cpu")
+    obs = np.zeros((1, 3, 4), np.float32)
+    buffer.add(obs, obs, np.zeros((1, 6)), np.full(1, 2.0), np.ones(1), [{}])
+    batch = buffer.sample(2)
+    assert th.all(batch.agent_rewards == 2.0) and th.all(batch.agent_dones == 1.0)
+
+
+def test_global_state_is_stored():
+    buffer = MultiAgentReplayBuffer(10, OBS, ACT, device="cpu", state_dim=5)
+    obs = np.zeros((1, 3, 4), np.float32)
+    info = {**_info([0, 0, 0], [False] * 3), "state": np.arange(5.0), "next_state": np.arange(5.0) + 1}
+    buffer.add(obs, obs, np.zeros((1, 6)), np.zeros(1), np.zeros(1), [info])
+    batch = buffer.sample(3)
+    assert th.equal(batch.states[0], th.arange(5.0)) and th.equal(batch.next_states[0], th.arange(5.0) + 1)
+
+
+def test_optimize_memory_usage_keeps_next_observations():
+    buffer = MultiAgentReplayBuffer(50, OBS, ACT, device="cpu", optimize_memory_usage=True)
+    _fill(buffer, 20, 1)
+    batch = buffer.sample(32)
+    assert th.equal(batch.next_observations[:, 0, 0], batch.observations[:, 0, 0] + 1)
+
+
+def test_vecnormalize_scales_agent_rewards_like_the_team_reward(tmp_path):
+    import gymnasium as gym
+
+    import sb3_maddpg  # noqa: F401
+
+    venv = VecNormalize(DummyVecEnv([lambda: gym.make("sb3_maddpg/SimpleSpread-v0")]), norm_obs=False, norm_reward=True)
+    venv.ret_rms.var[...] = 4.0
+    buffer = MultiAgentReplayBuffer(10, OBS, ACT, device="cpu")
+    obs = np.zeros((1, 3, 4), np.float32)
+    buffer.add(obs, obs, np.zeros((1, 6)), np.full(1, 2.0), np.zeros(1), [_info([2.0, 4.0, -2.0], [False] * 3)])
+    batch = buffer.sample(1, env=venv)
+    assert th.allclose(batch.agent_rewards[0], th.tensor([1.0, 2.0, -1.0]), atol=1e-4)
+    assert th.allclose(batch.rewards[0], th.tensor([1.0]), atol=1e-4)
