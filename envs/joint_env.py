@@ -261,7 +261,7 @@ class JointEnv(gym.Env):
         if metrics is not None:
             info["metrics"] = metrics
         if self._state is not None:
-            info["state"] = self._state
+            info["state"] = self._state.copy()
         return self._stack_obs(obs), info
 
     def step(self, action: np.ndarray):
@@ -289,7 +289,7 @@ class JointEnv(gym.Env):
         if self._state is not None:
             info["state"] = self._state
             self._state = self._global_state()
-            info["next_state"] = self._state
+            info["next_state"] = self._state.copy()
         if done:
             info["agent_episode_returns"] = self._returns.astype(np.float32)
         team = agent_rewards.mean() if self.team_reward == "mean" else agent_rewards.sum()

@@ -1,0 +1,94 @@
+"""Keep-away (the MADDPG paper's task), built on mpe2's ``simple_push_v3``.
+
+Agents and spaces: ``adversary_0`` observes its velocity and the relative positions of the two
+landmarks and of the other agent (8 values) but not which landmark is the goal; ``agent_0``
+observes its velocity, the goal's relative position, its own colour (which encodes the goal),
+the landmarks' relative positions and colours and the adversary's relative position
+(19 values). Actions ``Box(0, 1, (5,))`` / ``Discrete(5)`` for both. Agents collide and push
+each other.
+
+Reward (individual): ``agent_0`` receives ``-d_agent``; ``adversary_0`` receives
+``d_agent - d_adversary``, where ``d_agent`` is the good agent's distance to the goal landmark
+and ``d_adversary`` the adversary's.
+
+Metrics in ``infos[agent]["metrics"]``:
+
+- ``agent_goal_distance``: ``d_agent`` in the current state (the closest good agent, as in the
+  adversary's reward);
+- ``adversary_goal_distance``: ``d_adversary`` in the current state;
+- ``agent_goal_distance_mean`` / ``adversary_goal_distance_mean``: their means over the states
+  after each step of the episode so far.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+from mpe2 import simple_push_v3
+from pettingzoo.utils import parallel_to_aec
+from pettingzoo.utils.env import AECEnv
+
+from ._base import MetricTracker, MPEMetricsEnv, positions
+from .metrics import closest_distance
+
+
+class PushMetrics(MetricTracker):
+    """Distances of the good agent and of the adversary to the goal landmark."""
+
+    means: ClassVar[dict[str, str]] = {
+        "agent_goal_distance": "agent_goal_distance_mean",
+        "adversary_goal_distance": "adversary_goal_distance_mean",
+    }
+
+    def measure(self, world: Any) -> dict[str, float]:
+        goal = world.agents[0].goal_a.state.p_pos
+        good = [agent for agent in world.agents if not agent.adversary]
+        adversaries = [agent for agent in world.agents if agent.adversary]
+        return {
+            "agent_goal_distance": closest_distance(positions(good), goal),
+            "adversary_goal_distance": closest_distance(positions(adversaries), goal),
+        }
+
+
+class raw_env(MPEMetricsEnv):
+    """Keep-away; see the module docstring.
+
+    :param max_cycles: steps per episode (25 in the paper)
+    :param continuous_actions: ``Box`` actions if ``True`` (default), else ``Discrete``
+    :param render_mode: ``None`` or ``"rgb_array"`` (headless)
+    :param dynamic_rescaling: mpe2's rendering option (zoom to fit the entities)
+    :param benchmark_data: also put mpe2's ``benchmark_data`` in the infos
+    :param mpe2_kwargs: any further keyword of ``mpe2.simple_push_v3``
+    """
+
+    def __init__(
+        self,
+        max_cycles: int = 25,
+        continuous_actions: bool = True,
+        render_mode: str | None = None,
+        dynamic_rescaling: bool = True,
+        benchmark_data: bool = False,
+        **mpe2_kwargs: Any,
+    ) -> None:
+        super().__init__(
+            simple_push_v3.parallel_env,
+            PushMetrics(),
+            name="simple_push_v0",
+            max_cycles=max_cycles,
+            continuous_actions=continuous_actions,
+            render_mode=render_mode,
+            dynamic_rescaling=dynamic_rescaling,
+            benchmark_data=benchmark_data,
+            **mpe2_kwargs,
+        )
+
+
+parallel_env = raw_env
+
+
+def env(**kwargs: Any) -> AECEnv:
+    """The AEC form (PettingZoo's ``parallel_to_aec``); keywords as :class:`raw_env`."""
+    return parallel_to_aec(parallel_env(**kwargs))
+
+
+__all__ = ["PushMetrics", "env", "parallel_env", "raw_env"]

@@ -1,0 +1,87 @@
+"""Cooperative communication (the MADDPG paper's speaker-listener task), built on mpe2's ``simple_speaker_listener_v4``.
+
+Agents and spaces (continuous / discrete actions):
+
+- ``speaker_0``: immobile; observes the target landmark's colour (3 values); says one of 3
+  symbols: ``Box(0, 1, (3,))`` / ``Discrete(3)``.
+- ``listener_0``: moves; observes its velocity, the three landmarks' relative positions and the
+  speaker's message (11 values): ``Box(0, 1, (5,))`` / ``Discrete(5)`` (no-op, left, right,
+  down, up).
+
+Reward (shared): both agents receive ``-||p_listener - p_target||**2`` after every step.
+
+Metrics in ``infos[agent]["metrics"]``:
+
+- ``target_distance``: ``||p_listener - p_target||`` in the current state;
+- ``target_distance_mean``: its mean over the states after each step of the episode so far;
+- ``target_reached``: 1.0 when ``target_distance`` is below the target landmark's size (0.04),
+  else 0.0; its value on the last step is the paper's success.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+from mpe2 import simple_speaker_listener_v4
+from pettingzoo.utils import parallel_to_aec
+from pettingzoo.utils.env import AECEnv
+
+from ._base import MetricTracker, MPEMetricsEnv, positions
+from .metrics import closest_distance
+
+
+class SpeakerListenerMetrics(MetricTracker):
+    """Distance of the listener to the target landmark, and whether it is on it."""
+
+    means: ClassVar[dict[str, str]] = {"target_distance": "target_distance_mean"}
+
+    def measure(self, world: Any) -> dict[str, float]:
+        speaker = world.agents[0]
+        # mpe2 stores the task on the speaker: goal_a is the listener, goal_b the target landmark.
+        listener, target = speaker.goal_a, speaker.goal_b
+        distance = closest_distance(positions([listener]), target.state.p_pos)
+        return {"target_distance": distance, "target_reached": float(distance < target.size)}
+
+
+class raw_env(MPEMetricsEnv):
+    """Cooperative communication; see the module docstring.
+
+    :param max_cycles: steps per episode (25 in the paper)
+    :param continuous_actions: ``Box`` actions if ``True`` (default), else ``Discrete``
+    :param render_mode: ``None`` or ``"rgb_array"`` (headless)
+    :param dynamic_rescaling: mpe2's rendering option (zoom to fit the entities)
+    :param benchmark_data: also put mpe2's ``benchmark_data`` in the infos
+    :param mpe2_kwargs: any further keyword of ``mpe2.simple_speaker_listener_v4``
+    """
+
+    def __init__(
+        self,
+        max_cycles: int = 25,
+        continuous_actions: bool = True,
+        render_mode: str | None = None,
+        dynamic_rescaling: bool = True,
+        benchmark_data: bool = False,
+        **mpe2_kwargs: Any,
+    ) -> None:
+        super().__init__(
+            simple_speaker_listener_v4.parallel_env,
+            SpeakerListenerMetrics(),
+            name="simple_speaker_listener_v0",
+            max_cycles=max_cycles,
+            continuous_actions=continuous_actions,
+            render_mode=render_mode,
+            dynamic_rescaling=dynamic_rescaling,
+            benchmark_data=benchmark_data,
+            **mpe2_kwargs,
+        )
+
+
+parallel_env = raw_env
+
+
+def env(**kwargs: Any) -> AECEnv:
+    """The AEC form (PettingZoo's ``parallel_to_aec``); keywords as :class:`raw_env`."""
+    return parallel_to_aec(parallel_env(**kwargs))
+
+
+__all__ = ["SpeakerListenerMetrics", "env", "parallel_env", "raw_env"]

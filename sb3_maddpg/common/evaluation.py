@@ -1,0 +1,93 @@
+"""Evaluate multi-agent policies on the paper's metrics, beside a random-policy reference."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+
+class RandomPolicy:
+    """Uniform random joint actions, with SB3's ``predict`` signature (the reference policy).
+
+    :param action_space: the joint action space
+    :param seed: seed of the action sampler
+    """
+
+    def __init__(self, action_space: gym.Space, seed: int | None = None) -> None:
+        self.action_space = action_space
+        self.action_space.seed(seed)
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = False):
+        return self.action_space.sample(), state
+
+
+@dataclass
+class EvaluationResult:
+    """What :func:`evaluate_agents` measured over its episodes.
+
+    :param episode_returns: team return (the joint env's scalar reward summed) per episode
+    :param agent_returns: ``(episodes, n_agents)`` each agent's return
+    :param final_metrics: each task metric at the last step of every episode
+    :param episode_lengths: steps per episode
+    """
+
+    episode_returns: np.ndarray
+    agent_returns: np.ndarray
+    final_metrics: dict[str, np.ndarray] = field(default_factory=dict)
+    episode_lengths: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def mean(self, metric: str) -> float:
+        return float(np.mean(self.final_metrics[metric]))
+
+    def summary(self) -> dict[str, float]:
+        """Means over episodes: the return and every final metric."""
+        out = {"return": float(np.mean(self.episode_returns))}
+        out.update({key: float(np.mean(values)) for key, values in self.final_metrics.items()})
+        return out
+
+
+def evaluate_agents(
+    model: Any,
+    env: gym.Env | Callable[[], gym.Env],
+    n_episodes: int = 100,
+    seed: int = 0,
+    deterministic: bool = True,
+) -> EvaluationResult:
+    """Run ``n_episodes`` on a joint env (not vectorised) and collect returns and metrics.
+
+    Episode ``k`` resets with seed ``seed + k``, so two policies evaluated with the same seed
+    face the same start states.
+
+    :param model: anything with SB3's ``predict`` (a model, :class:`RandomPolicy`)
+    :param env: a joint env, or a function that builds one
+    :param n_episodes: number of episodes
+    :param seed: seed of the first episode's reset
+    :param deterministic: use the deterministic action (no exploration noise or sampling)
+    """
+    env = env() if callable(env) and not isinstance(env, gym.Env) else env
+    returns, agent_returns, lengths = [], [], []
+    metrics: dict[str, list[float]] = {}
+    for episode in range(n_episodes):
+        obs, info = env.reset(seed=seed + episode)
+        done, total, length, agent_total = False, 0.0, 0, 0.0
+        while not done:
+            action, _ = model.predict(obs, deterministic=deterministic)
+            obs, reward, terminated, truncated, info = env.step(action)
+            total, length = total + float(reward), length + 1
+            agent_total = agent_total + info.get("agent_rewards", 0.0)
+            done = terminated or truncated
+        returns.append(total)
+        lengths.append(length)
+        agent_returns.append(np.asarray(agent_total, dtype=np.float64))
+        for key, value in info.get("metrics", {}).items():
+            metrics.setdefault(key, []).append(float(value))
+    return EvaluationResult(
+        episode_returns=np.asarray(returns),
+        agent_returns=np.stack(agent_returns),
+        final_metrics={key: np.asarray(values) for key, values in metrics.items()},
+        episode_lengths=np.asarray(lengths),
+    )
