@@ -127,6 +127,7 @@ class JointEnv(gym.Env):
             )
         self.agent_spec = self._build_spec(teams)
         self.observation_space, self.action_space = self._joint_spaces()
+        self._cache_layouts()
         self.metadata = dict(getattr(env, "metadata", {}))
         self.render_mode = getattr(env, "render_mode", None)
         self._returns = np.zeros(self.agent_spec.n_agents, dtype=np.float64)
@@ -200,12 +201,33 @@ class JointEnv(gym.Env):
             act_high[i, : spec.act_dims[i]] = np.asarray(space.high, dtype=np.float32).reshape(-1)
         return observation_space, spaces.Box(act_low, act_high, dtype=np.float32)
 
+    def _cache_layouts(self) -> None:
+        """Precompute the per-agent shapes so stepping converts with one array operation."""
+        spec = self.agent_spec
+        self._uniform_obs = len(set(spec.obs_dims)) == 1 and all(
+            len(self.par_env.observation_space(a).shape) == 1 for a in self.agents
+        )
+        if spec.discrete:
+            return
+        act_spaces = [self.par_env.action_space(a) for a in self.agents]
+        self._action_layout = [
+            (agent, dim, space.shape, space.dtype)
+            for agent, dim, space in zip(self.agents, spec.act_dims, act_spaces, strict=True)
+        ]
+        self._action_dtype = act_spaces[0].dtype
+        self._uniform_actions = len({(s.shape, s.dtype) for s in act_spaces}) == 1 and act_spaces[0].shape == (
+            spec.max_act_dim,
+        )
+
     # -- conversion -----------------------------------------------------------------------
     def _stack_obs(self, obs: Mapping[str, Any]) -> np.ndarray:
         self._check_agents(obs.keys(), "observations")
-        joint = np.zeros(self.observation_space.shape, dtype=np.float32)
-        for i, agent in enumerate(self.agents):
-            joint[i, : self.agent_spec.obs_dims[i]] = np.asarray(obs[agent], dtype=np.float32).reshape(-1)
+        if self._uniform_obs:
+            joint = np.stack([obs[agent] for agent in self.agents]).astype(np.float32, copy=False)
+        else:
+            joint = np.zeros(self.observation_space.shape, dtype=np.float32)
+            for i, agent in enumerate(self.agents):
+                joint[i, : self.agent_spec.obs_dims[i]] = np.asarray(obs[agent], dtype=np.float32).reshape(-1)
         if self.check_finite and not np.isfinite(joint).all():
             bad = self.agents[int(np.nonzero(~np.isfinite(joint).all(axis=1))[0][0])]
             raise ValueError(
@@ -220,13 +242,14 @@ class JointEnv(gym.Env):
             raise ValueError(f"Expected a joint action of shape {self.action_space.shape}, got {action.shape}.")
         if self.agent_spec.discrete:
             return {agent: int(action[i]) for i, agent in enumerate(self.agents)}
-        actions = {}
-        for i, agent in enumerate(self.agents):
-            space = self.par_env.action_space(agent)
-            # Clip here: mpe2 warns once per out-of-range action, which floods the logs.
-            a = action[i, : self.agent_spec.act_dims[i]].reshape(space.shape)
-            actions[agent] = np.clip(a, space.low, space.high).astype(space.dtype)
-        return actions
+        # Clip here, once for all agents: mpe2 warns once per out-of-range action, which floods the logs.
+        clipped = np.clip(action, self.action_space.low, self.action_space.high)
+        if self._uniform_actions:
+            return dict(zip(self.agents, clipped.astype(self._action_dtype), strict=True))
+        return {
+            agent: clipped[i, :dim].reshape(shape).astype(dtype)
+            for i, (agent, dim, shape, dtype) in enumerate(self._action_layout)
+        }
 
     def _check_agents(self, present: Any, what: str) -> None:
         if set(present) != set(self.agents):

@@ -11,16 +11,25 @@ ACT = spaces.Box(-1, 1, (3, 2), np.float32)
 
 
 def _info(rewards, terms, truncated=False):
-    return {"agent_rewards": np.asarray(rewards, np.float32), "agent_terminations": np.asarray(terms),
-            "TimeLimit.truncated": truncated}
+    return {
+        "agent_rewards": np.asarray(rewards, np.float32),
+        "agent_terminations": np.asarray(terms),
+        "TimeLimit.truncated": truncated,
+    }
 
 
 def _fill(buffer, n_steps, n_envs):
     for t in range(n_steps):
         obs = np.full((n_envs, 3, 4), t, np.float32)
         infos = [_info([t, -t, 10 * t + e], [False, t % 2 == 1, False]) for e in range(n_envs)]
-        buffer.add(obs, obs + 1, np.full((n_envs, 3, 2), 0.5, np.float32), np.full(n_envs, t, np.float32),
-                   np.zeros(n_envs), infos)
+        buffer.add(
+            obs,
+            obs + 1,
+            np.full((n_envs, 3, 2), 0.5, np.float32),
+            np.full(n_envs, t, np.float32),
+            np.zeros(n_envs),
+            infos,
+        )
 
 
 @pytest.mark.parametrize("n_envs", [1, 3])

@@ -46,8 +46,13 @@ class TinyParallelEnv(ParallelEnv):
             self.agents = self.agents[:1]
         agents = self.agents
         done = self.t >= 10
-        return (self._obs_for(agents), {a: 0.0 for a in agents}, {a: False for a in agents},
-                {a: done for a in agents}, {a: {} for a in agents})
+        return (
+            self._obs_for(agents),
+            dict.fromkeys(agents, 0.0),
+            dict.fromkeys(agents, False),
+            dict.fromkeys(agents, done),
+            {a: {} for a in agents},
+        )
 
 
 def test_single_agent_env():

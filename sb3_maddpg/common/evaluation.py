@@ -21,7 +21,9 @@ class RandomPolicy:
         self.action_space = action_space
         self.action_space.seed(seed)
 
-    def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = False):
+    def predict(
+        self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = False
+    ):
         return self.action_space.sample(), state
 
 

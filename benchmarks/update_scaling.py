@@ -1,0 +1,184 @@
+"""Time one full MADDPG update for N agents, batched beside a per-agent loop of the same networks.
+
+A full update is what ``MADDPG.train`` does per gradient step: target actions and target Q,
+the critics' loss and step, the actors' loss and step, and the Polyak updates. The batched
+version is the package's own ``MADDPG.train``; the loop version runs N separate ``nn.Linear``
+MLPs of the same sizes agent by agent (how most implementations are written). Achieved
+GFLOP/s are counted from the layer sizes and compared with a dense matmul measured in the
+same run (the machine's practical limit).
+
+    python benchmarks/update_scaling.py [--agents 3 6 12 24] [--batch 1024] [--threads 1]
+
+Synthetic replay data with the shapes of SimpleSpread-N (obs 6N, 5 actions) keeps the
+figures independent of the env.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import time
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from torch import nn
+
+from sb3_maddpg import MADDPG
+from sb3_maddpg.envs.joint_env import AgentSpec
+
+HIDDEN = (64, 64)
+ACT_DIM = 5
+
+
+def make_model(n_agents: int, batch: int) -> MADDPG:
+    obs_dim = 6 * n_agents
+    obs_space = spaces.Box(-np.inf, np.inf, (n_agents, obs_dim), np.float32)
+    act_space = spaces.Box(0.0, 1.0, (n_agents, ACT_DIM), np.float32)
+    spec = AgentSpec(
+        tuple(f"agent_{i}" for i in range(n_agents)),
+        (obs_dim,) * n_agents,
+        (ACT_DIM,) * n_agents,
+        False,
+        ("agent",) * n_agents,
+    )
+    model = MADDPG(
+        "MlpPolicy",
+        None,
+        batch_size=batch,
+        buffer_size=4 * batch,
+        seed=0,
+        _init_setup_model=False,
+        policy_kwargs=dict(net_arch=list(HIDDEN)),
+    )
+    model.observation_space, model.action_space, model.agent_spec, model.n_envs = obs_space, act_space, spec, 1
+    model._setup_model()
+    buffer = model.replay_buffer
+    rng = np.random.default_rng(0)
+    buffer.observations[:] = rng.normal(size=buffer.observations.shape)
+    buffer.next_observations[:] = rng.normal(size=buffer.next_observations.shape)
+    buffer.actions[:] = rng.uniform(-1, 1, size=buffer.actions.shape)
+    buffer.agent_rewards[:] = rng.normal(size=buffer.agent_rewards.shape)
+    buffer.full = True
+    from stable_baselines3.common.logger import configure
+
+    model.set_logger(configure(None, []))
+    return model
+
+
+def mlp(sizes: list[int]) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for i, (a, b) in enumerate(itertools.pairwise(sizes)):
+        layers.append(nn.Linear(a, b))
+        if i < len(sizes) - 2:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+class LoopMADDPG:
+    """The same update written agent by agent with separate networks and optimizers."""
+
+    def __init__(self, n_agents: int, obs_dim: int, batch: int) -> None:
+        self.n, self.obs_dim, self.batch = n_agents, obs_dim, batch
+        critic_in = n_agents * (obs_dim + ACT_DIM)
+        self.actors = [mlp([obs_dim, *HIDDEN, ACT_DIM]) for _ in range(n_agents)]
+        self.critics = [mlp([critic_in, *HIDDEN, 1]) for _ in range(n_agents)]
+        self.actor_targets = [mlp([obs_dim, *HIDDEN, ACT_DIM]) for _ in range(n_agents)]
+        self.critic_targets = [mlp([critic_in, *HIDDEN, 1]) for _ in range(n_agents)]
+        self.actor_opts = [th.optim.Adam(a.parameters(), lr=1e-3, fused=True) for a in self.actors]
+        self.critic_opts = [th.optim.Adam(c.parameters(), lr=1e-3, fused=True) for c in self.critics]
+        self.obs = th.randn(batch, n_agents, obs_dim)
+        self.next_obs = th.randn(batch, n_agents, obs_dim)
+        self.actions = th.rand(batch, n_agents, ACT_DIM) * 2 - 1
+        self.rewards = th.randn(batch, n_agents)
+
+    def update(self) -> None:
+        obs, next_obs, actions = self.obs, self.next_obs, self.actions
+        with th.no_grad():
+            next_actions = th.stack([th.tanh(self.actor_targets[i](next_obs[:, i])) for i in range(self.n)], 1)
+            next_input = th.cat([next_obs.flatten(1), next_actions.flatten(1)], 1)
+        critic_input = th.cat([obs.flatten(1), actions.flatten(1)], 1)
+        for i in range(self.n):
+            with th.no_grad():
+                target = self.rewards[:, i : i + 1] + 0.95 * self.critic_targets[i](next_input)
+            loss = (self.critics[i](critic_input) - target).pow(2).mean()
+            self.critic_opts[i].zero_grad()
+            loss.backward()
+            nn.utils.clip_grad_norm_(self.critics[i].parameters(), 0.5)
+            self.critic_opts[i].step()
+        for i in range(self.n):
+            pre = self.actors[i](obs[:, i])
+            joint = actions.clone()
+            joint[:, i] = th.tanh(pre)
+            loss = -self.critics[i](th.cat([obs.flatten(1), joint.flatten(1)], 1)).mean() + 1e-3 * pre.pow(2).mean()
+            self.actor_opts[i].zero_grad()
+            loss.backward()
+            nn.utils.clip_grad_norm_(self.actors[i].parameters(), 0.5)
+            self.actor_opts[i].step()
+        with th.no_grad():
+            for online, target in zip(
+                self.actors + self.critics, self.actor_targets + self.critic_targets, strict=True
+            ):
+                for p, tp in zip(online.parameters(), target.parameters(), strict=True):
+                    tp.lerp_(p, 0.01)
+
+
+def update_flops(n_agents: int, batch: int) -> float:
+    """Floating-point operations of one update, from the layer sizes (2 per multiply-add).
+
+    Passes: actor target and actor forward (1 each), actor backward (2); critic target,
+    critic and actor-loss critic forward (1 each), critic backward (2), the actor loss's
+    backward through the critic (1, input gradients only).
+    """
+    obs_dim = 6 * n_agents
+
+    def macs(sizes: list[int]) -> int:
+        return sum(a * b for a, b in itertools.pairwise(sizes))
+
+    actor = macs([obs_dim, *HIDDEN, ACT_DIM])
+    critic = macs([n_agents * (obs_dim + ACT_DIM), *HIDDEN, 1])
+    return 2.0 * n_agents * batch * (4 * actor + 6 * critic)
+
+
+def seconds_per_call(fn, repeats: int, min_time: float = 1.0) -> float:
+    fn()  # warm-up
+    best = float("inf")
+    for _ in range(3):
+        start, count = time.perf_counter(), 0
+        while count < repeats or time.perf_counter() - start < min_time:
+            fn()
+            count += 1
+        best = min(best, (time.perf_counter() - start) / count)
+    return best
+
+
+def matmul_gflops() -> float:
+    a, b = th.randn(1024, 1024), th.randn(1024, 1024)
+    return 2 * 1024**3 / seconds_per_call(lambda: a @ b, 10) / 1e9
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--agents", type=int, nargs="+", default=[3, 6, 12, 24])
+    parser.add_argument("--batch", type=int, default=1024)
+    parser.add_argument("--threads", type=int, default=1)
+    args = parser.parse_args()
+    th.set_num_threads(args.threads)
+    peak = matmul_gflops()
+    print(f"torch {th.__version__}, {args.threads} thread(s), batch {args.batch}, hidden {HIDDEN}")
+    print(f"dense 1024x1024 matmul: {peak:.1f} GFLOP/s\n")
+    print(f"{'N':>3} {'batched ms':>11} {'loop ms':>9} {'speed-up':>9} {'batched GFLOP/s':>16} {'% of matmul':>12}")
+    for n in args.agents:
+        model = make_model(n, args.batch)
+        batched = seconds_per_call(lambda model=model: model.train(1, args.batch), 5)
+        loop = LoopMADDPG(n, 6 * n, args.batch)
+        looped = seconds_per_call(loop.update, 5)
+        gflops = update_flops(n, args.batch) / batched / 1e9
+        print(
+            f"{n:>3} {batched * 1e3:>11.2f} {looped * 1e3:>9.2f} {looped / batched:>8.2f}x {gflops:>16.1f} "
+            f"{gflops / peak:>11.0%}"
+        )
+
+
+if __name__ == "__main__":
+    main()
