@@ -16,6 +16,7 @@ The adapter imports neither torch nor SB3.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -120,6 +121,7 @@ class JointEnv(gym.Env):
         self.team_reward = team_reward
         self.check_finite = check_finite
         self.agents: tuple[str, ...] = tuple(env.possible_agents)
+        self._agent_set = frozenset(self.agents)
         if len(self.agents) < 2:
             raise ValueError(
                 f"{type(env).__name__} has {len(self.agents)} agent(s): MADDPG and IDDPG need at least two. "
@@ -221,14 +223,16 @@ class JointEnv(gym.Env):
 
     # -- conversion -----------------------------------------------------------------------
     def _stack_obs(self, obs: Mapping[str, Any]) -> np.ndarray:
-        self._check_agents(obs.keys(), "observations")
+        if obs.keys() != self._agent_set:
+            self._check_agents(obs.keys(), "observations")
         if self._uniform_obs:
-            joint = np.stack([obs[agent] for agent in self.agents]).astype(np.float32, copy=False)
+            joint = np.array([obs[agent] for agent in self.agents], dtype=np.float32)
         else:
             joint = np.zeros(self.observation_space.shape, dtype=np.float32)
             for i, agent in enumerate(self.agents):
                 joint[i, : self.agent_spec.obs_dims[i]] = np.asarray(obs[agent], dtype=np.float32).reshape(-1)
-        if self.check_finite and not np.isfinite(joint).all():
+        # One reduction: a NaN or inf anywhere makes the sum non-finite (then find the agent).
+        if self.check_finite and not math.isfinite(float(joint.sum())) and not np.isfinite(joint).all():
             bad = self.agents[int(np.nonzero(~np.isfinite(joint).all(axis=1))[0][0])]
             raise ValueError(
                 f"The env returned a NaN or inf observation for agent {bad!r}: fix the env, "
@@ -267,11 +271,9 @@ class JointEnv(gym.Env):
         return np.asarray(self.par_env.state(), dtype=np.float32).reshape(-1)
 
     def _team_metrics(self, infos: Mapping[str, Any]) -> dict[str, float] | None:
-        for agent in self.agents:
-            metrics = infos.get(agent, {}).get("metrics")
-            if metrics is not None:
-                return dict(metrics)
-        return None
+        """The task metrics: the same in every agent's info, so the first agent's."""
+        metrics = infos.get(self.agents[0], {}).get("metrics")
+        return None if metrics is None else dict(metrics)
 
     # -- gymnasium API ----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -289,22 +291,25 @@ class JointEnv(gym.Env):
 
     def step(self, action: np.ndarray):
         obs, rewards, terminations, truncations, infos = self.par_env.step(self._split_actions(action))
-        self._check_agents(rewards.keys(), "rewards")
-        agent_rewards = np.array([rewards[a] for a in self.agents], dtype=np.float32)
-        if self.check_finite and not np.isfinite(agent_rewards).all():
-            bad = self.agents[int(np.nonzero(~np.isfinite(agent_rewards))[0][0])]
+        if rewards.keys() != self._agent_set:
+            self._check_agents(rewards.keys(), "rewards")
+        agents = self.agents
+        # Per-step conversions of a few values each: Python builtins beat numpy reductions here.
+        reward_list = [float(rewards[a]) for a in agents]
+        team = sum(reward_list)
+        if self.check_finite and not math.isfinite(team):
+            bad = next(a for a, r in zip(agents, reward_list, strict=True) if not math.isfinite(r))
             raise ValueError(f"The env returned a NaN or inf reward for agent {bad!r}: fix the env's reward function.")
-        agent_terms = np.array([bool(terminations[a]) for a in self.agents])
-        agent_truncs = np.array([bool(truncations[a]) for a in self.agents])
-        terminated = bool(agent_terms.all())
-        done = bool(agent_terms.any() or agent_truncs.any())
-        truncated = done and not terminated
-        joint_obs = self._stack_obs(obs)
+        term_list = [bool(terminations[a]) for a in agents]
+        trunc_list = [bool(truncations[a]) for a in agents]
+        terminated = all(term_list)
+        done = any(term_list) or any(trunc_list)
+        agent_rewards = np.array(reward_list, dtype=np.float32)
         self._returns += agent_rewards
         info: dict[str, Any] = {
             "agent_rewards": agent_rewards,
-            "agent_terminations": agent_terms,
-            "agent_truncations": agent_truncs,
+            "agent_terminations": np.array(term_list),
+            "agent_truncations": np.array(trunc_list),
         }
         metrics = self._team_metrics(infos)
         if metrics is not None:
@@ -315,8 +320,9 @@ class JointEnv(gym.Env):
             info["next_state"] = self._state.copy()
         if done:
             info["agent_episode_returns"] = self._returns.astype(np.float32)
-        team = agent_rewards.mean() if self.team_reward == "mean" else agent_rewards.sum()
-        return joint_obs, float(team), terminated, truncated, info
+        if self.team_reward == "mean":
+            team /= len(agents)
+        return self._stack_obs(obs), team, terminated, done and not terminated, info
 
     def render(self):
         return self.par_env.render()

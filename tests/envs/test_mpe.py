@@ -8,9 +8,11 @@ import warnings
 import gymnasium
 import numpy as np
 import pytest
-import sb3_maddpg.envs  # noqa: F401  (registers the ids)
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import sb3_maddpg.envs  # noqa: F401  (registers the ids)
 from sb3_maddpg.envs.mpe import MODULES
 from sb3_maddpg.envs.mpe.metrics import (
     closest_distance,
@@ -23,7 +25,6 @@ from sb3_maddpg.envs.mpe.metrics import (
     pairwise_distances,
     squared_error,
 )
-from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 # module -> (gymnasium id, mpe2 module, {agent: (obs dim, number of actions)})
 SCENARIOS = {
