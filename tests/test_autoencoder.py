@@ -121,7 +121,8 @@ def test_training_reduces_the_loss_and_reports_both_losses():
 
 def test_training_defaults_are_the_seeds():
     rows = np.random.default_rng(0).random((100, 40)).astype(np.float32)
-    config = train_autoencoder(rows, epochs=1).config
+    result = train_autoencoder(rows, epochs=1, device="auto")
+    config = result.config
     assert (config["learning_rate"], config["weight_decay"], config["batch_size"]) == (1e-4, 1e-5, 64)
     assert (config["latent_dim"], config["test_fraction"], config["remove_duplicates"]) == (10, 0.2, True)
     assert config["adam_betas"] == (0.5, 0.999) and not config["normalize"]

@@ -79,7 +79,7 @@ def collect_observations(
     :param env: a PettingZoo ``ParallelEnv``, or a :class:`~sb3_maddpg.envs.joint_env.JointEnv`
         (also as made by ``gymnasium.make``), whose parallel env is then used
     :param n_episodes: number of episodes to play
-    :param seed: seeds the episodes (``seed + episode``) and the random actions; ``None`` for fresh entropy
+    :param seed: seeds the episodes and the random actions; ``None`` for fresh entropy
     :param agents: whose observations to keep (default: all); they must share one observation size
     :param policy: ``policy(agent, observation, rng) -> action``; by default each agent's action
         space is sampled uniformly
@@ -100,11 +100,13 @@ def collect_observations(
             "Pass agents=[...] with agents of one size, and train one autoencoder per size."
         )
     rng = np.random.default_rng(seed)
-    for index, agent in enumerate(par_env.possible_agents):
-        par_env.action_space(agent).seed(None if seed is None else seed + 7919 * (index + 1))
+    # Every seed below is drawn from one generator, so two collections with different seeds share no episode.
+    for agent in par_env.possible_agents:
+        par_env.action_space(agent).seed(int(rng.integers(2**31)))
+    episode_seeds = rng.integers(2**31, size=n_episodes)
     rows: list[np.ndarray] = []
     for episode in range(n_episodes):
-        observations, _ = par_env.reset(seed=None if seed is None else seed + episode)
+        observations, _ = par_env.reset(seed=int(episode_seeds[episode]))
         rows.extend(np.asarray(observations[agent], dtype=np.float32).reshape(-1) for agent in chosen)
         steps = 0
         while par_env.agents and (max_steps is None or steps < max_steps):
@@ -481,7 +483,7 @@ def train_autoencoder(
     :param remove_duplicates: drop repeated rows before splitting (the seed does)
     :param test_fraction: share of rows held out
     :param seed: seeds the split, the initial weights and the shuffling
-    :param device: torch device
+    :param device: torch device, or ``"auto"`` (CUDA when available)
     :param autoencoder: continue training this model instead of building a new one
     :param verbose: 1 prints the losses every 10 epochs
     :return: the model and the per-epoch train and test L1 losses
@@ -511,6 +513,8 @@ def train_autoencoder(
             autoencoder = ObservationAutoencoder(obs_dim, latent_dim, hidden_dims, negative_slope, shift, scale)
     elif autoencoder.obs_dim != obs_dim:
         raise ValueError(f"The autoencoder takes {autoencoder.obs_dim} values, the observations have {obs_dim}.")
+    if str(device) == "auto":
+        device = "cuda" if th.cuda.is_available() else "cpu"
     autoencoder = autoencoder.to(device)
     optimizer = th.optim.Adam(
         autoencoder.parameters(), lr=learning_rate, weight_decay=weight_decay, betas=tuple(adam_betas)

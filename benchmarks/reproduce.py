@@ -1,0 +1,161 @@
+"""Reproduce the MADDPG paper's comparisons: one command per experiment.
+
+    python benchmarks/reproduce.py speaker_listener --seeds 0 1 2 --timesteps 300000
+    python benchmarks/reproduce.py --list
+
+Each run trains MADDPG and IDDPG with the same seeds, budget and hyperparameters, evaluates
+the paper's metrics every ``--eval-every`` steps (20 episodes) and at the end (100 episodes,
+deterministic policies, the same start states for every policy), and writes under
+``--out/<experiment>/``:
+
+- ``final.csv``: one row per (algorithm, seed) with every final metric and the CPU seconds;
+- ``curves.csv``: the learning curves (algorithm, seed, timesteps, metrics);
+- ``<metric>.png``: each curve's mean over seeds with a min-max band, and the random policy.
+
+Episodes are 25 steps; the scalar return is the mean over agents of their rewards, summed
+over the episode (state that when comparing with other reports).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import pathlib
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import matplotlib
+import numpy as np
+import torch as th
+
+import sb3_maddpg  # noqa: F401
+from sb3_maddpg import IDDPG, MADDPG
+from sb3_maddpg.common.callbacks import MetricsEvalCallback
+from sb3_maddpg.common.evaluation import RandomPolicy, evaluate_agents
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+
+ALGOS = {"MADDPG": MADDPG, "IDDPG": IDDPG}
+FAST = dict(learning_rate=1e-3, batch_size=256, train_freq=4, learning_starts=1000, gamma=0.95, tau=0.01)
+
+
+@dataclass
+class Experiment:
+    """One comparison of the paper: an env, its metrics and the hyperparameters both algorithms get."""
+
+    env_id: str
+    metrics: list[str]
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    hyperparams: dict[str, Any] = field(default_factory=lambda: dict(FAST))
+    timesteps: int = 300_000
+
+
+EXPERIMENTS = {
+    "speaker_listener": Experiment(
+        "sb3_maddpg/SimpleSpeakerListener-v0", ["target_reached", "target_distance", "return"]
+    ),
+    "speaker_listener_discrete": Experiment(
+        "sb3_maddpg/SimpleSpeakerListener-v0",
+        ["target_reached", "target_distance", "return"],
+        env_kwargs=dict(continuous_actions=False),
+        hyperparams=dict(FAST, gumbel_estimator="straight_through", gumbel_temperature=0.7),
+    ),
+    "spread": Experiment(
+        "sb3_maddpg/SimpleSpread-v0", ["landmark_distance_mean", "collisions", "return"], env_kwargs=dict(N=3)
+    ),
+    "adversary": Experiment("sb3_maddpg/SimpleAdversary-v0", ["good_success", "adversary_success", "return"]),
+    "crypto": Experiment("sb3_maddpg/SimpleCrypto-v0", ["bob_accuracy", "eve_accuracy", "return"]),
+}
+
+
+def run(name: str, experiment: Experiment, seeds: list[int], timesteps: int, eval_every: int, out: pathlib.Path):
+    out.mkdir(parents=True, exist_ok=True)
+
+    def make_env() -> gym.Env:
+        return gym.make(experiment.env_id, **experiment.env_kwargs)
+
+    random = evaluate_agents(RandomPolicy(make_env().action_space, 0), make_env(), 100, seed=10_000).summary()
+    finals, curves = [], []
+    for algo_name, algo in ALGOS.items():
+        for seed in seeds:
+            callback = MetricsEvalCallback(make_env, eval_freq=eval_every, n_episodes=20)
+            model = algo("MlpPolicy", make_env(), seed=seed, **experiment.hyperparams)
+            start = time.process_time()
+            model.learn(timesteps, callback=callback)
+            cpu = time.process_time() - start
+            final = evaluate_agents(model, make_env(), 100, seed=10_000).summary()
+            finals.append({"algo": algo_name, "seed": seed, "cpu_seconds": round(cpu, 1), **final})
+            curves += [{"algo": algo_name, "seed": seed, **point} for point in callback.history]
+            print(
+                f"{name} {algo_name} seed {seed}: "
+                + ", ".join(f"{m}={final[m]:.3f}" for m in experiment.metrics)
+                + f" ({cpu:.0f} CPU s)",
+                flush=True,
+            )
+    finals.append({"algo": "random", "seed": 0, "cpu_seconds": 0.0, **random})
+    write_csv(out / "final.csv", finals)
+    write_csv(out / "curves.csv", curves)
+    for metric in experiment.metrics:
+        plot(
+            curves, random, metric, f"{name}: {experiment.env_id} {experiment.env_kwargs or ''}", out / f"{metric}.png"
+        )
+    return finals
+
+
+def write_csv(path: pathlib.Path, rows: list[dict]) -> None:
+    keys = list(dict.fromkeys(k for row in rows for k in row))
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, keys)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def plot(curves: list[dict], random: dict, metric: str, title: str, path: pathlib.Path) -> None:
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for algo in ALGOS:
+        rows = [r for r in curves if r["algo"] == algo]
+        steps = sorted({r["timesteps"] for r in rows})
+        values = np.array([[r[metric] for r in rows if r["timesteps"] == s] for s in steps], dtype=float)
+        ax.plot(steps, values.mean(1), label=algo)
+        ax.fill_between(steps, values.min(1), values.max(1), alpha=0.2)
+    if metric in random:
+        ax.axhline(random[metric], color="grey", ls="--", label="random")
+    ax.set(xlabel="env steps", ylabel=metric, title=title)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("experiment", nargs="?", choices=sorted(EXPERIMENTS))
+    parser.add_argument("--list", action="store_true", help="list the experiments")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--timesteps", type=int, default=None, help="env steps per run (default: the experiment's)")
+    parser.add_argument("--eval-every", type=int, default=10_000)
+    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/reproduce"))
+    parser.add_argument("--threads", type=int, default=1)
+    args = parser.parse_args()
+    if args.list or args.experiment is None:
+        for name, experiment in EXPERIMENTS.items():
+            print(f"{name:<28} {experiment.env_id} {experiment.env_kwargs} metrics={experiment.metrics}")
+        return
+    th.set_num_threads(args.threads)
+    experiment = EXPERIMENTS[args.experiment]
+    run(
+        args.experiment,
+        experiment,
+        args.seeds,
+        args.timesteps or experiment.timesteps,
+        args.eval_every,
+        args.out / args.experiment,
+    )
+
+
+if __name__ == "__main__":
+    main()
