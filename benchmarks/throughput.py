@@ -8,13 +8,18 @@ On ``SimpleSpread-v0`` (N=3, 25-step episodes), in one run:
 
 Learning is timed after the warm-up (``learning_starts``), so the figures are steady-state.
 The ratio to raw stepping is what the issue's target speaks of (paper preset >= 0.5).
+``--env`` and ``--env-kwargs`` measure another env; the projected time of ``--project-episodes``
+25-step episodes in each preset is printed (10,000 episodes at 20 drawing agents is the
+collaborative-drawing target: under an hour).
 
     python benchmarks/throughput.py [--steps 5000] [--threads 1]
+    python benchmarks/throughput.py --env sb3_maddpg/ImageTracing-v0 --env-kwargs '{"n_agents": 20}'
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import time
 
 import numpy as np
@@ -24,15 +29,14 @@ from stable_baselines3.common.env_util import make_vec_env
 import sb3_maddpg  # noqa: F401
 from sb3_maddpg import MADDPG
 
-ENV_ID = "sb3_maddpg/SimpleSpread-v0"
 PRESETS = {
     "paper": dict(train_freq=100, gradient_steps=1, batch_size=1024, learning_starts=1024, learning_rate=1e-2),
     "dense": dict(train_freq=1, gradient_steps=1, batch_size=256, learning_starts=1024),
 }
 
 
-def raw_steps_per_second(steps: int) -> float:
-    venv = make_vec_env(ENV_ID, n_envs=1, seed=0)
+def raw_steps_per_second(env_id: str, env_kwargs: dict, steps: int) -> float:
+    venv = make_vec_env(env_id, n_envs=1, seed=0, env_kwargs=env_kwargs)
     venv.reset()
     venv.action_space.seed(0)
     actions = [np.array([venv.action_space.sample()]) for _ in range(steps)]
@@ -42,9 +46,10 @@ def raw_steps_per_second(steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def training_steps_per_second(preset: dict, steps: int) -> tuple[float, float]:
+def training_steps_per_second(env_id: str, env_kwargs: dict, preset: dict, steps: int) -> tuple[float, float]:
     """Steady-state training env steps/s, and the time of one update alone (seconds)."""
-    model = MADDPG("MlpPolicy", make_vec_env(ENV_ID, n_envs=1, seed=0), seed=0, **preset)
+    venv = make_vec_env(env_id, n_envs=1, seed=0, env_kwargs=env_kwargs)
+    model = MADDPG("MlpPolicy", venv, seed=0, **preset)
     model.learn(preset["learning_starts"])
     start = time.perf_counter()
     model.learn(steps, reset_num_timesteps=False)
@@ -59,15 +64,22 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=5000)
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--env", default="sb3_maddpg/SimpleSpread-v0")
+    parser.add_argument("--env-kwargs", type=json.loads, default={}, help="JSON, e.g. '{\"n_agents\": 20}'")
+    parser.add_argument("--project-episodes", type=int, default=10_000)
     args = parser.parse_args()
     th.set_num_threads(args.threads)
-    raw = raw_steps_per_second(args.steps)
-    print(f"{ENV_ID} (N=3), torch {th.__version__}, {args.threads} thread(s), {args.steps} timed steps")
-    print(f"{'mode':<8} {'steps/s':>9} {'ratio to raw':>13} {'ms per step':>12} {'ms per update':>14}")
-    print(f"{'raw':<8} {raw:>9.0f} {1.0:>13.2f} {1e3 / raw:>12.3f} {'-':>14}")
-    for name, preset in PRESETS.items():
-        rate, update = training_steps_per_second(preset, args.steps)
-        print(f"{name:<8} {rate:>9.0f} {rate / raw:>13.2f} {1e3 / rate:>12.3f} {update * 1e3:>14.2f}")
+    raw = raw_steps_per_second(args.env, args.env_kwargs, args.steps)
+    print(f"{args.env} {args.env_kwargs}, torch {th.__version__}, {args.threads} thread(s), {args.steps} timed steps")
+    projected = f"{args.project_episodes} episodes"
+    print(f"{'mode':<8} {'steps/s':>9} {'ratio to raw':>13} {'ms per step':>12} {'ms per update':>14} {projected:>16}")
+    for name, preset in {"raw": None, **PRESETS}.items():
+        rate, update = (
+            (raw, None) if preset is None else training_steps_per_second(args.env, args.env_kwargs, preset, args.steps)
+        )
+        minutes = args.project_episodes * 25 / rate / 60
+        update_ms = "-" if update is None else f"{update * 1e3:.2f}"
+        print(f"{name:<8} {rate:>9.0f} {rate / raw:>13.2f} {1e3 / rate:>12.3f} {update_ms:>14} {minutes:>12.1f} min")
 
 
 if __name__ == "__main__":

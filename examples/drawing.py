@@ -1,0 +1,96 @@
+"""Collaborative drawing: MADDPG agents trace and fill an MNIST digit's contour.
+
+The seed's setup: 20 agents of radius 0.02, 25-step episodes, the MADDPG paper's update
+schedule (one update every 100 env steps, batch 1024, lr 1e-2), about 10,000 episodes. The
+script trains one model per task, evaluates it beside random agents on the same 100
+episodes, and writes a picture of each (the last frame of one episode, trained beside
+random), a GIF per task, and ``results.json`` with the metrics and CPU seconds.
+
+    python examples/drawing.py                           # 10,000 episodes per task, 20 agents
+    python examples/drawing.py --episodes 500 --agents 5 # a quick look
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import time
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+
+import sb3_maddpg  # noqa: F401
+from sb3_maddpg import MADDPG
+from sb3_maddpg.common.evaluation import RandomPolicy, evaluate_agents
+from sb3_maddpg.envs.rendering import save_gif
+
+TASKS = {"trace": "sb3_maddpg/ImageTracing-v0", "fill": "sb3_maddpg/ImageFilling-v0"}
+#: The MADDPG paper's loop (see docs/hyperparameters.rst), with a warm-up of 1024 episodes at most.
+PAPER_SCHEDULE = dict(learning_rate=1e-2, batch_size=1024, train_freq=100, gradient_steps=1, gamma=0.95, tau=0.01)
+
+
+def parse_args() -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--episodes", type=int, default=10_000)
+    parser.add_argument("--agents", type=int, default=20)
+    parser.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS))
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--eval-episodes", type=int, default=100)
+    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/drawing"))
+    return parser.parse_args()
+
+
+def episode_frames(policy, env: gym.Env, seed: int) -> list[np.ndarray]:
+    obs, _ = env.reset(seed=seed)
+    frames, done = [env.render()], False
+    while not done:
+        obs, _, terminated, truncated, _ = env.step(policy.predict(obs, deterministic=True)[0])
+        frames.append(env.render())
+        done = terminated or truncated
+    return frames
+
+
+def main() -> None:
+    args = parse_args()
+    th.set_num_threads(1)
+    args.out.mkdir(parents=True, exist_ok=True)
+    results = {}
+    for task in args.tasks:
+        env_kwargs = dict(n_agents=args.agents)
+
+        def make_env(env_id: str = TASKS[task], env_kwargs: dict = env_kwargs) -> gym.Env:
+            return gym.make(env_id, **env_kwargs)
+
+        timesteps = args.episodes * 25
+        warm_up = min(1024 * 25, timesteps // 10)
+        model = MADDPG("MlpPolicy", make_env(), seed=args.seed, learning_starts=warm_up, **PAPER_SCHEDULE)
+        start = time.process_time()
+        model.learn(timesteps)
+        cpu = time.process_time() - start
+        model.save(args.out / f"maddpg_{task}.zip")
+        random = RandomPolicy(make_env().action_space, seed=args.seed)
+        trained_eval = evaluate_agents(model, make_env(), args.eval_episodes, seed=10_000).summary()
+        random_eval = evaluate_agents(random, make_env(), args.eval_episodes, seed=10_000).summary()
+        results[task] = {"maddpg": trained_eval, "random": random_eval, "cpu_seconds": cpu, "episodes": args.episodes}
+        print(f"{task}: {args.episodes} episodes, {args.agents} agents, {cpu / 60:.1f} CPU min")
+        for key in trained_eval:
+            print(f"  {key:<20} MADDPG {trained_eval[key]:>9.3f}   random {random_eval[key]:>9.3f}")
+        render_env = gym.make(TASKS[task], render_mode="rgb_array", **env_kwargs)
+        trained_frames = episode_frames(model, render_env, args.seed)
+        random_frames = episode_frames(random, render_env, args.seed)
+        save_gif(
+            [np.hstack(pair) for pair in zip(trained_frames, random_frames, strict=True)],
+            args.out / f"{task}.gif",
+            fps=6,
+        )
+        import imageio.v3 as iio
+
+        iio.imwrite(args.out / f"{task}_final.png", np.hstack([trained_frames[-1], random_frames[-1]]))
+    (args.out / "results.json").write_text(json.dumps(results, indent=2))
+    print(f"Wrote {args.out}/results.json, <task>.gif and <task>_final.png (left: MADDPG, right: random)")
+
+
+if __name__ == "__main__":
+    main()
