@@ -12,7 +12,7 @@ deterministic policies, the same start states for every policy), and writes unde
 - ``curves.csv``: the learning curves (algorithm, seed, timesteps, metrics);
 - ``<metric>.png``: each curve's mean over seeds with a min-max band, and the random policy.
 
-Episodes are 25 steps; the scalar return is the mean over agents of their rewards, summed
+MPE episodes are 25 steps (PressurePlate's 500); the scalar return is the mean over agents of their rewards, summed
 over the episode (state that when comparing with other reports).
 """
 
@@ -51,6 +51,7 @@ class Experiment:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     hyperparams: dict[str, Any] = field(default_factory=lambda: dict(FAST))
     timesteps: int = 300_000
+    curve_episodes: int = 20
 
 
 EXPERIMENTS = {
@@ -68,6 +69,21 @@ EXPERIMENTS = {
     ),
     "adversary": Experiment("sb3_maddpg/SimpleAdversary-v0", ["good_success", "adversary_success", "return"]),
     "crypto": Experiment("sb3_maddpg/SimpleCrypto-v0", ["bob_accuracy", "eve_accuracy", "return"]),
+    # PressurePlate: 500-step episodes, Discrete(5) actions through an annealed straight-through Gumbel-softmax.
+    "pressureplate_4p": Experiment(
+        "sb3_maddpg/PressurePlate-linear-4p-v0",
+        ["success", "episode_length", "furthest_room", "return"],
+        hyperparams=dict(FAST, gamma=0.99, gumbel_estimator="straight_through", gumbel_temperature="lin_1.0_0.5"),
+        timesteps=100_000,
+        curve_episodes=5,
+    ),
+    "pressureplate_timed": Experiment(
+        "sb3_maddpg/PressurePlateTimed-v0",
+        ["success", "episode_length", "doors_passed", "return"],
+        hyperparams=dict(FAST, gamma=0.99, gumbel_estimator="straight_through", gumbel_temperature="lin_1.0_0.5"),
+        timesteps=100_000,
+        curve_episodes=5,
+    ),
 }
 
 
@@ -81,7 +97,7 @@ def run(name: str, experiment: Experiment, seeds: list[int], timesteps: int, eva
     finals, curves = [], []
     for algo_name, algo in ALGOS.items():
         for seed in seeds:
-            callback = MetricsEvalCallback(make_env, eval_freq=eval_every, n_episodes=20)
+            callback = MetricsEvalCallback(make_env, eval_freq=eval_every, n_episodes=experiment.curve_episodes)
             model = algo("MlpPolicy", make_env(), seed=seed, **experiment.hyperparams)
             start = time.process_time()
             model.learn(timesteps, callback=callback)

@@ -84,20 +84,25 @@ class MPEMetricsEnv(ParallelEnv):
     but not as ``state_space``, so the joint adapter does not announce a global state: it would
     repeat the joint observation (the paper's critic input ``x``) and double the replay buffer.
 
-    :param make_mpe2_env: the mpe2 module's ``parallel_env`` factory
-    :param tracker: the scenario's metric tracker
-    :param name: this env's name (``metadata["name"]``)
+    A scenario subclass names its mpe2 factory, metric tracker and name as class attributes
+    (:attr:`mpe2_parallel_env`, :attr:`tracker_class`, :attr:`env_name`) and adds keywords of
+    its own only where it checks them.
+
     :param max_cycles: steps per episode; every agent is truncated together after them
     :param continuous_actions: ``Box(0, 1, (n,))`` actions if ``True``, else ``Discrete(n)``
     :param render_mode: ``None`` or ``"rgb_array"`` (a headless 700x700 RGB frame)
     :param mpe2_kwargs: every other keyword of the mpe2 scenario, passed through
     """
 
+    #: the mpe2 scenario's ``parallel_env`` factory
+    mpe2_parallel_env: ClassVar[Callable[..., ParallelEnv]]
+    #: the scenario's metrics
+    tracker_class: ClassVar[type[MetricTracker]]
+    #: this env's name (``metadata["name"]``)
+    env_name: ClassVar[str]
+
     def __init__(
         self,
-        make_mpe2_env: Callable[..., ParallelEnv],
-        tracker: MetricTracker,
-        name: str,
         max_cycles: int = 25,
         continuous_actions: bool = True,
         render_mode: str | None = None,
@@ -107,7 +112,7 @@ class MPEMetricsEnv(ParallelEnv):
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}.")
         if int(max_cycles) != max_cycles or max_cycles < 1:
             raise ValueError(f"max_cycles must be a positive integer (the paper uses 25), got {max_cycles!r}.")
-        self._env = make_mpe2_env(
+        self._env = type(self).mpe2_parallel_env(
             max_cycles=int(max_cycles),
             continuous_actions=bool(continuous_actions),
             render_mode=render_mode,
@@ -115,13 +120,13 @@ class MPEMetricsEnv(ParallelEnv):
         )
         # The mpe2 AEC env under the parallel and order-enforcing wrappers: it owns the world.
         self._mpe2 = self._env.unwrapped
-        self.tracker = tracker
+        self.tracker = self.tracker_class()
         self.max_cycles = int(max_cycles)
         self.continuous_actions = bool(continuous_actions)
         self.render_mode = render_mode
         # Our own dict: mpe2 writes its name into a class-level dict shared by all its scenarios.
         self.metadata = {
-            "name": name,
+            "name": self.env_name,
             "render_modes": list(RENDER_MODES),
             "render_fps": self._mpe2.metadata.get("render_fps", 10),
             "is_parallelizable": True,

@@ -77,6 +77,10 @@ class raw_env(MPEMetricsEnv):
         ``benchmark_data``, ``num_agent_neighbors``, ``num_landmark_neighbors``)
     """
 
+    mpe2_parallel_env = staticmethod(simple_adversary_v3.parallel_env)
+    tracker_class = AdversaryMetrics
+    env_name = "simple_adversary_v0"
+
     def __init__(
         self,
         N: int = 2,
@@ -88,9 +92,6 @@ class raw_env(MPEMetricsEnv):
         if int(N) != N or N < 1:
             raise ValueError(f"N (good agents and landmarks) must be a positive integer, got {N!r}.")
         super().__init__(
-            simple_adversary_v3.parallel_env,
-            AdversaryMetrics(),
-            name="simple_adversary_v0",
             max_cycles=max_cycles,
             continuous_actions=continuous_actions,
             render_mode=render_mode,

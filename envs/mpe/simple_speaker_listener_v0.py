@@ -49,31 +49,13 @@ class raw_env(MPEMetricsEnv):
     :param max_cycles: steps per episode (25 in the paper)
     :param continuous_actions: ``Box`` actions if ``True`` (default), else ``Discrete``
     :param render_mode: ``None`` or ``"rgb_array"`` (headless)
-    :param dynamic_rescaling: mpe2's rendering option (zoom to fit the entities)
-    :param benchmark_data: also put mpe2's ``benchmark_data`` in the infos
-    :param mpe2_kwargs: any further keyword of ``mpe2.simple_speaker_listener_v4``
+    :param mpe2_kwargs: any keyword of ``mpe2.simple_speaker_listener_v4``
+        (``dynamic_rescaling`` for rendering, ``benchmark_data``)
     """
 
-    def __init__(
-        self,
-        max_cycles: int = 25,
-        continuous_actions: bool = True,
-        render_mode: str | None = None,
-        dynamic_rescaling: bool = True,
-        benchmark_data: bool = False,
-        **mpe2_kwargs: Any,
-    ) -> None:
-        super().__init__(
-            simple_speaker_listener_v4.parallel_env,
-            SpeakerListenerMetrics(),
-            name="simple_speaker_listener_v0",
-            max_cycles=max_cycles,
-            continuous_actions=continuous_actions,
-            render_mode=render_mode,
-            dynamic_rescaling=dynamic_rescaling,
-            benchmark_data=benchmark_data,
-            **mpe2_kwargs,
-        )
+    mpe2_parallel_env = staticmethod(simple_speaker_listener_v4.parallel_env)
+    tracker_class = SpeakerListenerMetrics
+    env_name = "simple_speaker_listener_v0"
 
 
 parallel_env = raw_env

@@ -65,6 +65,10 @@ class raw_env(MPEMetricsEnv):
         ``num_landmark_neighbors``)
     """
 
+    mpe2_parallel_env = staticmethod(simple_spread_v3.parallel_env)
+    tracker_class = SpreadMetrics
+    env_name = "simple_spread_v0"
+
     def __init__(
         self,
         N: int = 3,
@@ -79,9 +83,6 @@ class raw_env(MPEMetricsEnv):
         if not 0.0 <= local_ratio <= 1.0:
             raise ValueError(f"local_ratio is a weight in [0, 1], got {local_ratio!r}.")
         super().__init__(
-            simple_spread_v3.parallel_env,
-            SpreadMetrics(),
-            name="simple_spread_v0",
             max_cycles=max_cycles,
             continuous_actions=continuous_actions,
             render_mode=render_mode,

@@ -60,6 +60,10 @@ class raw_env(MPEMetricsEnv):
         ``num_landmark_neighbors``)
     """
 
+    mpe2_parallel_env = staticmethod(simple_tag_v3.parallel_env)
+    tracker_class = TagMetrics
+    env_name = "simple_tag_v0"
+
     def __init__(
         self,
         num_good: int = 1,
@@ -76,9 +80,6 @@ class raw_env(MPEMetricsEnv):
         if int(num_obstacles) != num_obstacles or num_obstacles < 0:
             raise ValueError(f"num_obstacles must be a non-negative integer, got {num_obstacles!r}.")
         super().__init__(
-            simple_tag_v3.parallel_env,
-            TagMetrics(),
-            name="simple_tag_v0",
             max_cycles=max_cycles,
             continuous_actions=continuous_actions,
             render_mode=render_mode,
