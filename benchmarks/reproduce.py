@@ -40,6 +40,8 @@ import matplotlib.pyplot as plt
 
 ALGOS = {"MADDPG": MADDPG, "IDDPG": IDDPG}
 FAST = dict(learning_rate=1e-3, batch_size=256, train_freq=4, learning_starts=1000, gamma=0.95, tau=0.01)
+#: 500-step episodes want a longer horizon; Discrete(5) actions through an annealed straight-through estimator.
+PRESSUREPLATE = dict(FAST, gamma=0.99, gumbel_estimator="straight_through", gumbel_temperature="lin_1.0_0.5")
 
 
 @dataclass
@@ -69,18 +71,17 @@ EXPERIMENTS = {
     ),
     "adversary": Experiment("sb3_maddpg/SimpleAdversary-v0", ["good_success", "adversary_success", "return"]),
     "crypto": Experiment("sb3_maddpg/SimpleCrypto-v0", ["bob_accuracy", "eve_accuracy", "return"]),
-    # PressurePlate: 500-step episodes, Discrete(5) actions through an annealed straight-through Gumbel-softmax.
     "pressureplate_4p": Experiment(
         "sb3_maddpg/PressurePlate-linear-4p-v0",
         ["success", "episode_length", "furthest_room", "return"],
-        hyperparams=dict(FAST, gamma=0.99, gumbel_estimator="straight_through", gumbel_temperature="lin_1.0_0.5"),
+        hyperparams=PRESSUREPLATE,
         timesteps=100_000,
         curve_episodes=5,
     ),
     "pressureplate_timed": Experiment(
         "sb3_maddpg/PressurePlateTimed-v0",
         ["success", "episode_length", "doors_passed", "return"],
-        hyperparams=dict(FAST, gamma=0.99, gumbel_estimator="straight_through", gumbel_temperature="lin_1.0_0.5"),
+        hyperparams=PRESSUREPLATE,
         timesteps=100_000,
         curve_episodes=5,
     ),
