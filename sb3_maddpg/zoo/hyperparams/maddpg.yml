@@ -1,0 +1,131 @@
+# rl-zoo3 hyperparameters of MADDPG (sb3_maddpg.MADDPG), found by `sb3-maddpg train --algo maddpg`.
+#
+# One entry per registered env id (the full id, `sb3_maddpg/<Name>-v0`), and `paper`: the
+# settings of the MADDPG paper's released code, which rl-zoo3 never picks by itself; select it
+# with `sb3-maddpg train --preset paper ...` (the same values: sb3_maddpg.zoo.presets).
+#
+# Keys are MADDPG's keyword arguments plus rl-zoo3's own (n_timesteps, n_envs, env_kwargs, ...).
+# Exploration: `exploration_noise` (the std of Gaussian noise on continuous actions, in the
+# [-1, 1] scale) or, for discrete actions, the Gumbel-softmax sampling (`gumbel_estimator`,
+# `gumbel_temperature`, a number or a schedule string such as "lin_1.0_0.5").
+# Do NOT use rl-zoo3's `noise_type` / `noise_std` keys: rl-zoo3 builds that noise with
+# action_space.shape[0] (the number of agents) and it breaks on (n_agents, act_dim) actions.
+# The budgets (n_timesteps) are starting points, not tuned results.
+
+# The MADDPG paper (Lowe et al., 2017): Adam 1e-2, gamma 0.95, tau 0.01, batch 1024, one
+# update every 100 steps after 25,600 random steps, 2x64 ReLU, grad clip 0.5, actor output
+# L2 1e-3, soft Gumbel-softmax at temperature 1, 25-step episodes, 60,000 episodes.
+paper:
+  n_timesteps: !!float 1.5e6
+  policy: MlpPolicy
+  learning_rate: !!float 1e-2
+  gamma: 0.95
+  tau: 0.01
+  batch_size: 1024
+  learning_starts: 25600
+  train_freq: 100
+  gradient_steps: 1
+  max_grad_norm: 0.5
+  actor_reg: !!float 1e-3
+  gumbel_estimator: soft
+  gumbel_temperature: 1.0
+  policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.ReLU)"
+  env_kwargs:
+    max_cycles: 25
+
+# MPE scenarios of the paper: more frequent, smaller updates than the paper's, which learn
+# in a shorter budget (the settings of examples/speaker_listener.py).
+sb3_maddpg/SimpleSpeakerListener-v0: &mpe
+  n_timesteps: !!float 1e6
+  policy: MlpPolicy
+  learning_rate: !!float 1e-3
+  gamma: 0.95
+  tau: 0.01
+  batch_size: 256
+  buffer_size: 1000000
+  learning_starts: 1000
+  train_freq: 4
+  gradient_steps: 1
+  exploration_noise: 0.1
+  max_grad_norm: 0.5
+  actor_reg: !!float 1e-3
+  policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.ReLU)"
+
+# The paper's navigation and predator-prey runs used 128 units.
+sb3_maddpg/SimpleSpread-v0:
+  <<: *mpe
+  policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU)"
+
+sb3_maddpg/SimplePush-v0:
+  <<: *mpe
+
+sb3_maddpg/SimpleAdversary-v0:
+  <<: *mpe
+
+sb3_maddpg/SimpleTag-v0:
+  <<: *mpe
+  policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU)"
+
+sb3_maddpg/SimpleCrypto-v0:
+  <<: *mpe
+
+# Collaborative drawing: the seed trained about 10,000 episodes of 25 steps. The critics see
+# the env's global state (critic_input "auto").
+sb3_maddpg/ImageTracing-v0: &drawing
+  <<: *mpe
+  n_timesteps: !!float 2.5e5
+  policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU)"
+
+sb3_maddpg/ImageFilling-v0:
+  <<: *drawing
+
+# PressurePlate: discrete actions (Gumbel-softmax exploration), 500-step episodes, so a
+# longer horizon; straight-through estimator near the temperatures Tilbury et al. (2023) found best.
+sb3_maddpg/PressurePlate-linear-4p-v0: &pressureplate
+  n_timesteps: !!float 2e6
+  policy: MlpPolicy
+  learning_rate: !!float 5e-4
+  gamma: 0.99
+  tau: 0.01
+  batch_size: 256
+  buffer_size: 1000000
+  learning_starts: 10000
+  train_freq: 4
+  gradient_steps: 1
+  gumbel_estimator: straight_through
+  gumbel_temperature: 0.7
+  max_grad_norm: 0.5
+  actor_reg: !!float 1e-3
+  policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU)"
+
+sb3_maddpg/PressurePlate-linear-5p-v0:
+  <<: *pressureplate
+  n_timesteps: !!float 3e6
+
+sb3_maddpg/PressurePlate-linear-6p-v0:
+  <<: *pressureplate
+  n_timesteps: !!float 4e6
+
+# The timed-plate seed anneals the Gumbel-softmax temperature.
+sb3_maddpg/PressurePlateTimed-v0:
+  <<: *pressureplate
+  gumbel_temperature: lin_1.0_0.5
+
+# Rover domain, the seed's learners: 2x512 tanh actors, critics with 512-wide tanh state and
+# action branches, lr 1e-4, tau 1e-3, gamma 0.99, batch 512, noise 0.5 (the seed's noise is
+# Ornstein-Uhlenbeck: rl-zoo3 reserves `noise_type`, so it is Gaussian here), 50-step episodes.
+sb3_maddpg/RoverDomain-v0:
+  n_timesteps: !!float 1e6
+  policy: MlpPolicy
+  learning_rate: !!float 1e-4
+  gamma: 0.99
+  tau: 0.001
+  batch_size: 512
+  buffer_size: 1000000
+  learning_starts: 5000
+  train_freq: 1
+  gradient_steps: 1
+  exploration_noise: 0.5
+  max_grad_norm: 0.5
+  actor_reg: 0.0
+  policy_kwargs: "dict(net_arch=dict(pi=[512, 512], qf=[]), activation_fn=nn.Tanh, critic_branch_size=512)"

@@ -1,0 +1,347 @@
+"""The rl-zoo3 integration end to end: ``sb3-maddpg train|enjoy|record_video|plots``, the YAML files, Optuna.
+
+Most commands run in-process through :func:`sb3_maddpg.zoo.cli.main` (rl-zoo3 reads ``sys.argv``,
+which ``main`` sets); the shared-study tests start real worker processes.
+"""
+
+import argparse
+import importlib.metadata
+import os
+import pickle
+import subprocess
+import sys
+import uuid
+
+import gymnasium as gym
+import optuna
+import pytest
+import rl_zoo3.utils
+import yaml
+from rl_zoo3.exp_manager import ExperimentManager
+from torch import nn
+
+from sb3_maddpg import IDDPG, MADDPG
+from sb3_maddpg.envs import env_ids
+from sb3_maddpg.zoo import cli, presets, registration, samplers
+
+ENV = "sb3_maddpg/SimpleSpread-v0"
+DASHED = "sb3_maddpg-SimpleSpread-v0"
+TINY = ["learning_starts:50", "batch_size:32", "buffer_size:2000"]
+WORKER_TIMEOUT = 120
+
+
+def zoo(*args: str) -> None:
+    cli.main([str(arg) for arg in args])
+
+
+def read_yaml(algo: str) -> dict:
+    return yaml.safe_load(registration.hyperparams_file(algo).read_text())
+
+
+def run_folders(log_folder, algo="maddpg"):
+    return sorted((log_folder / algo).glob(f"{DASHED}_*"), key=lambda p: int(p.name.rsplit("_", 1)[1]))
+
+
+# -- the YAML files --------------------------------------------------------------------------------------
+@pytest.mark.parametrize("algo", ["maddpg", "iddpg"])
+def test_yaml_covers_every_env_and_avoids_zoo_noise(algo):
+    entries = read_yaml(algo)
+    assert set(entries) == {*env_ids(), "paper"}
+    for name, entry in entries.items():
+        # rl-zoo3 would build this noise with action_space.shape[0] = n_agents: wrong for joint actions.
+        assert not {"noise_type", "noise_std"} & set(entry), name
+        assert entry["policy"] == "MlpPolicy" and entry["n_timesteps"] > 0, name
+
+
+@pytest.mark.parametrize("algo", ["maddpg", "iddpg"])
+def test_paper_entry_equals_the_python_preset(algo):
+    paper = read_yaml(algo)["paper"]
+    assert paper.pop("n_timesteps") == presets.PAPER_TIMESTEPS
+    assert paper.pop("env_kwargs") == presets.PAPER_ENV_KWARGS
+    assert paper.pop("policy") == "MlpPolicy"
+    paper["policy_kwargs"] = eval(paper["policy_kwargs"], {"nn": nn})
+    assert paper == presets.PAPER_HYPERPARAMS
+
+
+def test_the_python_preset_builds_the_paper_model():
+    model = MADDPG("MlpPolicy", gym.make(ENV, **presets.PAPER_ENV_KWARGS), **presets.PAPER_HYPERPARAMS)
+    assert (model.learning_starts, model.batch_size, model.train_freq.frequency) == (25_600, 1024, 100)
+    assert model.policy.net_arch == [64, 64] and model.policy.activation_fn is nn.ReLU
+
+
+@pytest.mark.parametrize("algo", ["maddpg", "iddpg"])
+def test_every_entry_builds_and_trains(tmp_path, algo):
+    """rl-zoo3's ExperimentManager reads each entry, builds the model and takes a few gradient steps."""
+    registration.register()
+    entries = read_yaml(algo)
+    for env_id in env_ids():
+        manager = ExperimentManager(
+            argparse.Namespace(),
+            algo,
+            env_id,
+            str(tmp_path / "logs"),
+            n_timesteps=40,
+            eval_freq=-1,
+            # A small buffer and warm-up; every other value is the entry's.
+            hyperparams={"buffer_size": 100, "learning_starts": 24},
+            config=str(registration.hyperparams_file(algo)),
+            seed=0,
+            log_interval=-1,
+            verbose=0,
+        )
+        model, saved = manager.setup_experiment()
+        assert type(model) is registration.ZOO_ALGOS[algo], env_id
+        assert saved["learning_rate"] == entries[env_id]["learning_rate"], env_id
+        manager.learn(model)
+        assert model.num_timesteps == 40 and model._n_updates > 0, env_id
+
+
+@pytest.mark.parametrize("algo", ["maddpg", "iddpg"])
+def test_preset_paper_reaches_the_model(tmp_path, algo, monkeypatch):
+    built = {}
+    real_setup = ExperimentManager.setup_experiment
+
+    def setup_and_stop(self):
+        built["model"], built["config"] = real_setup(self)
+        return None, None  # rl-zoo3 then neither trains nor saves
+
+    monkeypatch.setattr(ExperimentManager, "setup_experiment", setup_and_stop)
+    zoo("train", "--algo", algo, "--env", ENV, "-f", tmp_path, "--preset", "paper", "-params", "learning_starts:100")
+    model, config = built["model"], built["config"]
+    assert isinstance(model, registration.ZOO_ALGOS[algo])
+    assert (model.lr_schedule(1.0), model.gamma, model.tau, model.batch_size) == (1e-2, 0.95, 0.01, 1024)
+    assert (model.train_freq.frequency, model.gradient_steps, model.max_grad_norm) == (100, 1, 0.5)
+    assert (model.actor_reg, model.gumbel_estimator, model.gumbel_temperature) == (1e-3, "soft", 1.0)
+    assert model.policy.net_arch == [64, 64] and model.policy.activation_fn is nn.ReLU
+    assert model.learning_starts == 100  # the user's -params win over the preset's 25,600
+    assert config["env_kwargs"] == {"max_cycles": 25}
+
+
+# -- the command line ------------------------------------------------------------------------------------
+def test_console_script_is_declared():
+    (script,) = [e for e in importlib.metadata.entry_points(group="console_scripts") if e.name == "sb3-maddpg"]
+    assert script.value == "sb3_maddpg.zoo.cli:main"
+
+
+def test_train_arguments_are_completed_and_user_values_win():
+    argv = cli._prepare_train(["--env", ENV, "--preset", "paper", "-params", "learning_rate:0.5"])
+    conf = argv[argv.index("--conf-file") + 1]
+    assert argv[:2] == ["--algo", "maddpg"] and conf.endswith(os.path.join("hyperparams", "maddpg.yml"))
+    assert argv[argv.index("--gym-packages") + 1] == "sb3_maddpg" and "--preset" not in argv
+    params = argv[argv.index("-params") + 1 :]
+    assert params[-1] == "learning_rate:0.5" and "learning_rate:0.01" in params  # the last value is kept
+    argv = cli._prepare_train(["--algo=iddpg", "--env", ENV, "-conf", "mine.yml"])
+    assert argv[-1] == "mine.yml" and "iddpg.yml" in argv[argv.index("--conf-file") + 1]  # argparse keeps the last
+    assert "--conf-file" not in cli._prepare_train(["--algo", "td3", "--env", ENV])  # not ours: rl-zoo3's own YAML
+    with pytest.raises(SystemExit, match="no preset 'fast'"):
+        cli._prepare_train(["--env", ENV, "--preset", "fast"])
+
+
+def test_plot_env_ids_become_folder_names():
+    argv = cli._map_option_values(
+        ["-a", "maddpg", "-e", ENV, "sb3_maddpg/SimpleTag-v0", "-f", "logs"], ("-e",), cli.dashed_env_name
+    )
+    assert argv == ["-a", "maddpg", "-e", DASHED, "sb3_maddpg-SimpleTag-v0", "-f", "logs"]
+
+
+def test_unknown_command_names_the_choices():
+    with pytest.raises(SystemExit, match="choose one of train, enjoy"):
+        zoo("fly")
+
+
+def test_threads_follow_the_environment_variable(monkeypatch):
+    import torch as th
+
+    monkeypatch.setenv(cli.THREADS_ENV_VAR, "2")
+    cli._set_threads()
+    assert th.get_num_threads() == 2
+    monkeypatch.setenv(cli.THREADS_ENV_VAR, "many")
+    with pytest.raises(SystemExit, match="whole number"):
+        cli._set_threads()
+    monkeypatch.delenv(cli.THREADS_ENV_VAR)
+    cli._set_threads()
+    assert th.get_num_threads() == 1
+
+
+# -- train, resume, enjoy, record_video, plots -------------------------------------------------------------
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """One run (every checkpointing option) and its resumption, both with evaluations at 200 and 400 steps."""
+    root = tmp_path_factory.mktemp("zoo")
+    common = ["--env", ENV, "-f", root / "logs", "-n", 400, "--eval-freq", 200, "--eval-episodes", 2, "--seed", 0]
+    zoo("train", "--algo", "maddpg", *common, "--save-freq", 200, "--save-replay-buffer", "-tb", root / "tb",
+        "-params", *TINY)  # fmt: skip
+    first = run_folders(root / "logs")[-1]
+    zoo("train", *common, "--save-replay-buffer", "-i", first / f"{DASHED}.zip", "-params", "learning_starts:0")
+    return root, first, run_folders(root / "logs")[-1]
+
+
+def test_train_writes_models_checkpoints_buffer_logs(trained):
+    root, first, _ = trained
+    for name in (f"{DASHED}.zip", "best_model.zip", "rl_model_200_steps.zip", "rl_model_400_steps.zip",
+                 "replay_buffer.pkl", "evaluations.npz", "0.monitor.csv"):  # fmt: skip
+        assert (first / name).is_file(), name
+    config = yaml.load((first / DASHED / "config.yml").read_text(), Loader=yaml.UnsafeLoader)
+    assert config["policy_kwargs"] == read_yaml("maddpg")[ENV]["policy_kwargs"]  # found without --conf-file
+    assert config["learning_starts"] == 50
+    assert list((root / "tb" / DASHED).glob("MADDPG_1/events.out.tfevents.*"))
+    model = MADDPG.load(first / f"{DASHED}.zip")
+    assert model.num_timesteps == 400 and model.seed == 0
+
+
+def test_resume_keeps_training_the_same_model(trained):
+    _, first, resumed = trained
+    before, after = MADDPG.load(first / f"{DASHED}.zip"), MADDPG.load(resumed / f"{DASHED}.zip")
+    # learning_starts:0 trains from the first step: every 4th of the 400 steps is one more update.
+    assert after._n_updates == before._n_updates + 100
+    after.load_replay_buffer(resumed / "replay_buffer.pkl")
+    assert after.replay_buffer.size() == 800  # the first run's transitions were reloaded
+
+
+def test_enjoy_plays_the_latest_run(trained, capsys):
+    root, *_ = trained
+    zoo("enjoy", "--env", ENV, "-f", root / "logs", "-n", 50, "--seed", 1)
+    out = capsys.readouterr().out
+    assert "2 Episodes" in out and "Mean episode length: 25.00" in out
+    assert isinstance(rl_zoo3.utils.ALGOS["maddpg"], registration._PlaybackLoader)  # no training-size buffer
+
+
+def test_playback_loads_without_a_training_size_buffer(trained):
+    _, first, _ = trained
+    loader = registration._PlaybackLoader(MADDPG)
+    model = loader.load(first / f"{DASHED}.zip")
+    assert type(model) is MADDPG and model.replay_buffer.buffer_size == 1
+    assert MADDPG.load(first / f"{DASHED}.zip").replay_buffer.buffer_size == 2000
+
+
+def test_record_video_writes_a_file(trained):
+    root, *_ = trained
+    zoo("record_video", "--env", ENV, "-f", root / "logs", "-n", 30, "-o", root / "videos", "--exp-id", 1)
+    (video,) = (root / "videos").glob("*.mp4")
+    assert video.stat().st_size > 1000
+
+
+def test_plots_write_pngs(trained):
+    import matplotlib.pyplot as plt
+
+    root, *_ = trained
+    out = root / "plots"
+    zoo("plot_train", "-a", "maddpg", "-e", ENV, "-f", root / "logs", "-w", 4, "--save-figure", out / "train.png")
+    zoo("all_plots", "-a", "maddpg", "-e", ENV, "-f", root / "logs", "-o", out / "results", "--no-display",
+        "--save-figure", out / "evals.png")  # fmt: skip
+    with open(out / "results.pkl", "rb") as file:
+        results = pickle.load(file)
+    (curve,) = results[DASHED].values()  # the env id was turned into the folder name
+    assert curve["last_evals"].shape == (2,) and list(curve["timesteps"]) == [200, 400]
+    zoo("plot_from_file", "-i", out / "results.pkl", "-o", out / "from_file.png", "--format", "png")
+    plt.close("all")
+    for name in ("train.png", "evals.png", "from_file.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+
+
+def test_subproc_vec_env(tmp_path):
+    zoo("train", "--algo", "iddpg", "--env", ENV, "-f", tmp_path, "-n", 100, "--eval-freq", -1, "--vec-env", "subproc",
+        "--seed", 0, "-params", "n_envs:2", *TINY)  # fmt: skip
+    model = IDDPG.load(tmp_path / "iddpg" / f"{DASHED}_1" / f"{DASHED}.zip")
+    assert model.num_timesteps >= 100 and model.n_envs == 2  # rollouts of train_freq steps in each env
+
+
+# -- Optuna ---------------------------------------------------------------------------------------------
+OPTIMIZE = ["--optimize", "--sampler", "random", "--pruner", "none", "--no-optim-plots", "-n", 100,
+            "--n-evaluations", 1, "--eval-episodes", 1, "-params", *TINY]  # fmt: skip
+
+
+FIXED_COMMON = dict(
+    learning_rate=1e-3, one_minus_gamma=0.01, tau=0.01, batch_size_pow=7, net_arch="medium", train_freq=4
+)
+FIXED_CONTINUOUS = dict(FIXED_COMMON, exploration_noise=0.2)
+FIXED_DISCRETE = dict(FIXED_COMMON, gumbel_estimator="straight_through", gumbel_temperature=0.6)
+
+
+def test_samplers_tune_noise_or_gumbel_by_action_space():
+    continuous = samplers.sample_maddpg_params(optuna.trial.FixedTrial(FIXED_CONTINUOUS), 3, 1, {})
+    assert continuous["exploration_noise"] == 0.2 and "gumbel_temperature" not in continuous
+    assert continuous["gamma"] == pytest.approx(0.99) and continuous["batch_size"] == 128
+    assert continuous["policy_kwargs"]["net_arch"] == [128, 128]
+    discrete = samplers.sample_maddpg_params(optuna.trial.FixedTrial(FIXED_DISCRETE), 0, 1, {})
+    assert discrete["gumbel_estimator"] == "straight_through" and "exploration_noise" not in discrete
+    # --trial-id reloads through the converter: YAML-style strings, evaluated like the YAML's.
+    reloaded = samplers.convert_maddpg_params(FIXED_CONTINUOUS)
+    assert reloaded["policy_kwargs"] == "dict(net_arch=[128, 128], activation_fn=nn.ReLU)"
+
+
+def test_optimize_two_trials_then_reload_one(tmp_path):
+    storage, logs = str(tmp_path / "study.log"), tmp_path / "logs"
+    zoo("train", "--algo", "maddpg", "--env", ENV, "-f", logs, "--storage", storage, "--study-name", "s",
+        "--n-trials", 2, "--env-kwargs", "continuous_actions:False", *OPTIMIZE)  # fmt: skip
+    journal = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(storage))
+    study = optuna.load_study(study_name="s", storage=journal)
+    trials = study.get_trials(states=[optuna.trial.TrialState.COMPLETE])
+    assert len(trials) == 2 and "gumbel_temperature" in trials[1].params  # discrete actions: Gumbel tuned
+    assert list(logs.glob("maddpg/report_*.csv"))
+
+    # --trial-id 0 is ignored by rl-zoo3 (it tests `if trial_id`), so reload trial 1.
+    zoo("train", "--algo", "maddpg", "--env", ENV, "-f", logs, "--storage", storage, "--study-name", "s",
+        "--trial-id", 1, "-n", 50, "--eval-freq", -1, "--env-kwargs", "continuous_actions:False",
+        "-params", *TINY)  # fmt: skip
+    params = trials[1].params
+    model = MADDPG.load(run_folders(logs)[-1] / f"{DASHED}.zip")
+    assert model.gamma == pytest.approx(1 - params["one_minus_gamma"]) and model.batch_size == 32  # -params win
+    assert model.gumbel_temperature == pytest.approx(params["gumbel_temperature"])
+    assert model.policy.net_arch == samplers.NET_ARCHS[params["net_arch"]]
+
+
+def _two_workers_share_one_study(tmp_path, storage: str) -> optuna.Study:
+    name = f"zoo-test-{uuid.uuid4().hex[:8]}"
+    command = [sys.executable, "-m", "sb3_maddpg.zoo", "train", "--algo", "iddpg", "--env", ENV, "-f",
+               str(tmp_path / "logs"), "--storage", storage, "--study-name", name, "--n-trials", "1",
+               *map(str, OPTIMIZE)]  # fmt: skip
+    env = {**os.environ, "SB3_MADDPG_NUM_THREADS": "1"}
+    workers = [subprocess.Popen([*command, "--seed", str(seed)], env=env, stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True) for seed in (1, 2)]  # fmt: skip
+    outputs = []
+    try:
+        for worker in workers:
+            outputs.append(worker.communicate(timeout=WORKER_TIMEOUT)[0])
+    finally:
+        for worker in workers:
+            worker.kill()
+    for worker, output in zip(workers, outputs, strict=True):
+        assert worker.returncode == 0, output[-3000:]
+    if storage.endswith(".log"):
+        storage = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(storage))
+    study = optuna.load_study(study_name=name, storage=storage)
+    assert len(study.get_trials(states=[optuna.trial.TrialState.COMPLETE])) == 2
+    assert len(study.trials) == 2
+    return study
+
+
+def test_two_processes_share_a_journal_study(tmp_path):
+    _two_workers_share_one_study(tmp_path, str(tmp_path / "journal.log"))
+
+
+@pytest.fixture
+def fresh_postgres_database():
+    """A new, empty database on the server of ``SB3_MADDPG_POSTGRES_URL`` (dropped afterwards).
+
+    Empty, so that the two workers also race to create Optuna's tables, as on a first real run.
+    """
+    url = os.environ.get("SB3_MADDPG_POSTGRES_URL")
+    if not url:
+        pytest.skip("SB3_MADDPG_POSTGRES_URL is not set (.ci/start_postgres.sh starts a server and prints it)")
+    import sqlalchemy
+
+    server = sqlalchemy.make_url(url)
+    name = f"sb3_maddpg_test_{uuid.uuid4().hex[:8]}"
+    admin = sqlalchemy.create_engine(server, isolation_level="AUTOCOMMIT")
+    with admin.connect() as connection:
+        connection.execute(sqlalchemy.text(f"CREATE DATABASE {name}"))
+    yield server.set(database=name).render_as_string(hide_password=False)
+    with admin.connect() as connection:
+        connection.execute(sqlalchemy.text(f"DROP DATABASE IF EXISTS {name} WITH (FORCE)"))
+    admin.dispose()
+
+
+@pytest.mark.postgres
+def test_two_processes_share_a_postgres_study(tmp_path, fresh_postgres_database):
+    _two_workers_share_one_study(tmp_path, fresh_postgres_database)
