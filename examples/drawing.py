@@ -1,12 +1,16 @@
 """Collaborative drawing: MADDPG agents trace and fill an MNIST digit's contour.
 
-The seed's setup: 20 agents of radius 0.02, 25-step episodes, the MADDPG paper's update
-schedule (one update every 100 env steps, batch 1024, lr 1e-2), about 10,000 episodes. The
+The seed's setup: 20 agents of radius 0.02, 25-step episodes, about 10,000 episodes. The
 script trains one model per task, evaluates it beside random agents on the same 100
 episodes, and writes a picture of each (the last frame of one episode, trained beside
 random), a GIF per task, and ``results.json`` with the metrics and CPU seconds.
 
-    python examples/drawing.py                           # 10,000 episodes per task, 20 agents
+The default schedule is one update per episode (every 25 steps) with batch 512 and lr 1e-3.
+``--paper`` uses the MADDPG paper's (an update every 100 steps, batch 1024, lr 1e-2): with
+20 agents sharing one summed reward it diverged in our runs (the agents fly off the canvas;
+see docs/results.rst).
+
+    python examples/drawing.py --episodes 2000           # 20 agents, both tasks
     python examples/drawing.py --episodes 500 --agents 5 # a quick look
 """
 
@@ -27,13 +31,16 @@ from sb3_maddpg.common.evaluation import RandomPolicy, evaluate_agents
 from sb3_maddpg.envs.rendering import save_gif
 
 TASKS = {"trace": "sb3_maddpg/ImageTracing-v0", "fill": "sb3_maddpg/ImageFilling-v0"}
-#: The MADDPG paper's loop (see docs/hyperparameters.rst), with a warm-up of 1024 episodes at most.
+#: One update per episode; the warm-up is a tenth of training, at most 1024 episodes.
+SCHEDULE = dict(learning_rate=1e-3, batch_size=512, train_freq=25, gradient_steps=1, gamma=0.95, tau=0.01)
+#: The MADDPG paper's loop (see docs/hyperparameters.rst).
 PAPER_SCHEDULE = dict(learning_rate=1e-2, batch_size=1024, train_freq=100, gradient_steps=1, gamma=0.95, tau=0.01)
 
 
 def parse_args() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--episodes", type=int, default=10_000)
+    parser.add_argument("--episodes", type=int, default=2000)
+    parser.add_argument("--paper", action="store_true", help="the paper's update schedule and learning rate")
     parser.add_argument("--agents", type=int, default=20)
     parser.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS))
     parser.add_argument("--seed", type=int, default=0)
@@ -65,7 +72,8 @@ def main() -> None:
 
         timesteps = args.episodes * 25
         warm_up = min(1024 * 25, timesteps // 10)
-        model = MADDPG("MlpPolicy", make_env(), seed=args.seed, learning_starts=warm_up, **PAPER_SCHEDULE)
+        schedule = PAPER_SCHEDULE if args.paper else SCHEDULE
+        model = MADDPG("MlpPolicy", make_env(), seed=args.seed, learning_starts=warm_up, **schedule)
         start = time.process_time()
         model.learn(timesteps)
         cpu = time.process_time() - start
@@ -73,7 +81,14 @@ def main() -> None:
         random = RandomPolicy(make_env().action_space, seed=args.seed)
         trained_eval = evaluate_agents(model, make_env(), args.eval_episodes, seed=10_000).summary()
         random_eval = evaluate_agents(random, make_env(), args.eval_episodes, seed=10_000).summary()
-        results[task] = {"maddpg": trained_eval, "random": random_eval, "cpu_seconds": cpu, "episodes": args.episodes}
+        results[task] = {
+            "maddpg": trained_eval,
+            "random": random_eval,
+            "cpu_seconds": cpu,
+            "episodes": args.episodes,
+            "agents": args.agents,
+            "hyperparameters": schedule,
+        }
         print(f"{task}: {args.episodes} episodes, {args.agents} agents, {cpu / 60:.1f} CPU min")
         for key in trained_eval:
             print(f"  {key:<20} MADDPG {trained_eval[key]:>9.3f}   random {random_eval[key]:>9.3f}")
