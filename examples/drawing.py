@@ -5,12 +5,12 @@ script trains one model per task, evaluates it beside random agents on the same 
 episodes, and writes a picture of each (the last frame of one episode, trained beside
 random), a GIF per task, and ``results.json`` with the metrics and CPU seconds.
 
-The default schedule is one update per episode (every 25 steps) with batch 512 and lr 1e-3.
-``--paper`` uses the MADDPG paper's (an update every 100 steps, batch 1024, lr 1e-2): with
-20 agents sharing one summed reward it diverged in our runs (the agents fly off the canvas;
-see docs/results.rst).
+The default schedule is the fast preset of the other examples (an update every 4 steps,
+batch 256, lr 1e-3). ``--paper`` uses the MADDPG paper's (an update every 100 steps, batch
+1024, lr 1e-2): with 20 agents sharing one summed reward it did worse than random in our
+runs, and so did one update per episode at lr 1e-3 (see docs/results.rst).
 
-    python examples/drawing.py --episodes 2000           # 20 agents, both tasks
+    python examples/drawing.py --episodes 1000           # 20 agents, both tasks
     python examples/drawing.py --episodes 500 --agents 5 # a quick look
 """
 
@@ -31,15 +31,15 @@ from sb3_maddpg.common.evaluation import RandomPolicy, evaluate_agents
 from sb3_maddpg.envs.rendering import save_gif
 
 TASKS = {"trace": "sb3_maddpg/ImageTracing-v0", "fill": "sb3_maddpg/ImageFilling-v0"}
-#: One update per episode; the warm-up is a tenth of training, at most 1024 episodes.
-SCHEDULE = dict(learning_rate=1e-3, batch_size=512, train_freq=25, gradient_steps=1, gamma=0.95, tau=0.01)
+#: The fast preset; the warm-up is a tenth of training, at most 1024 episodes.
+SCHEDULE = dict(learning_rate=1e-3, batch_size=256, train_freq=4, gradient_steps=1, gamma=0.95, tau=0.01)
 #: The MADDPG paper's loop (see docs/hyperparameters.rst).
 PAPER_SCHEDULE = dict(learning_rate=1e-2, batch_size=1024, train_freq=100, gradient_steps=1, gamma=0.95, tau=0.01)
 
 
 def parse_args() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--episodes", type=int, default=2000)
+    parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--paper", action="store_true", help="the paper's update schedule and learning rate")
     parser.add_argument("--agents", type=int, default=20)
     parser.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS))

@@ -27,6 +27,7 @@ class MultiAgentReplayBufferSamples(NamedTuple):
     agent_dones: th.Tensor  # (B, N)
     states: th.Tensor | None  # (B, state_dim), the env's global state, when stored
     next_states: th.Tensor | None
+    sub_policies: th.Tensor | None = None  # (B, N) long: the sub-policy each agent acted with (ensembles)
     discounts: th.Tensor | None = None  # SB3's n-step field; always None here
 
 
@@ -48,6 +49,10 @@ class MultiAgentReplayBuffer(ReplayBuffer):
     :param n_agents: number of agents (defaults to the observation space's first axis)
     :param state_dim: size of the env's global state to store from ``info["state"]`` /
         ``info["next_state"]``; ``None`` stores none
+    :param n_sub_policies: with policy ensembles (``> 1``), also store which sub-policy each
+        agent acted with: the algorithm sets :attr:`current_sub_policies` (``(n_envs, N)``)
+        before each ``add``. Sampling stays uniform over the buffer, so the transitions of one
+        sub-policy are a uniform sample of that sub-policy's own replay data.
     """
 
     def __init__(
@@ -61,6 +66,7 @@ class MultiAgentReplayBuffer(ReplayBuffer):
         handle_timeout_termination: bool = True,
         n_agents: int | None = None,
         state_dim: int | None = None,
+        n_sub_policies: int = 1,
     ) -> None:
         if optimize_memory_usage:
             # SB3 refuses this together with timeouts; agent_dones keep terminations apart from truncations anyway.
@@ -81,6 +87,11 @@ class MultiAgentReplayBuffer(ReplayBuffer):
         if state_dim is not None:
             self.states = np.zeros((self.buffer_size, self.n_envs, state_dim), dtype=np.float32)
             self.next_states = np.zeros((self.buffer_size, self.n_envs, state_dim), dtype=np.float32)
+        self.n_sub_policies = int(n_sub_policies)
+        #: ``(n_envs, N)``: the sub-policies that chose the actions of the next ``add`` (ensembles only).
+        self.current_sub_policies: np.ndarray | None = None
+        if self.n_sub_policies > 1:
+            self.sub_policies = np.zeros((self.buffer_size, self.n_envs, self.n_agents), dtype=np.int16)
 
     def add(
         self,
@@ -105,6 +116,13 @@ class MultiAgentReplayBuffer(ReplayBuffer):
             if self.state_dim is not None:
                 self.states[pos, env_idx] = info["state"]
                 self.next_states[pos, env_idx] = info["next_state"]
+        if self.n_sub_policies > 1:
+            if self.current_sub_policies is None:
+                raise RuntimeError(
+                    "This buffer keeps sub-policy indices (n_sub_policies > 1): set buffer.current_sub_policies "
+                    "to the (n_envs, n_agents) indices that acted before add(); MADDPG does this itself."
+                )
+            self.sub_policies[pos] = self.current_sub_policies
         super().add(obs, next_obs, action, reward, done, infos)
 
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> MultiAgentReplayBufferSamples:
@@ -126,8 +144,10 @@ class MultiAgentReplayBuffer(ReplayBuffer):
             self.agent_dones[batch_inds, env_indices],
         )
         tensors = tuple(map(self.to_torch, data))
-        if self.state_dim is None:
-            return MultiAgentReplayBufferSamples(*tensors, None, None)
-        states = self.to_torch(self.states[batch_inds, env_indices])
-        next_states = self.to_torch(self.next_states[batch_inds, env_indices])
-        return MultiAgentReplayBufferSamples(*tensors, states, next_states)
+        states = next_states = sub_policies = None
+        if self.state_dim is not None:
+            states = self.to_torch(self.states[batch_inds, env_indices])
+            next_states = self.to_torch(self.next_states[batch_inds, env_indices])
+        if self.n_sub_policies > 1:
+            sub_policies = self.to_torch(self.sub_policies[batch_inds, env_indices]).long()
+        return MultiAgentReplayBufferSamples(*tensors, states, next_states, sub_policies)

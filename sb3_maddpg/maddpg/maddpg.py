@@ -15,10 +15,12 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import polyak_update, safe_mean
+from torch import nn
 
 from sb3_maddpg.common.batched import clip_grad_norm_per_member
 from sb3_maddpg.common.buffers import MultiAgentReplayBuffer
-from sb3_maddpg.common.gumbel import ESTIMATORS
+from sb3_maddpg.common.ensembles import as_sub_policy_indices, draw_sub_policies, team_index
+from sb3_maddpg.common.gumbel import check_estimator
 from sb3_maddpg.common.persistence import check_agent_spec, read_saved_data, write_atomically
 from sb3_maddpg.common.schedules import make_schedule
 from sb3_maddpg.envs.joint_env import AgentSpec
@@ -51,9 +53,10 @@ class MADDPG(OffPolicyAlgorithm):
     :param noise_type: ``"normal"`` or ``"ornstein-uhlenbeck"``
     :param action_noise: an explicit SB3 action noise, shaped like the joint action
         (overrides ``exploration_noise``)
-    :param gumbel_estimator: discrete actions: ``"soft"`` (the paper) or ``"straight_through"``
+    :param gumbel_estimator: discrete actions: ``"soft"`` (the paper), ``"straight_through"``,
+        ``"gumbel_rao"`` or ``"gapped_straight_through"`` (see :mod:`~sb3_maddpg.common.gumbel`)
     :param gumbel_temperature: the Gumbel-softmax temperature: a float, a schedule of the
-        remaining progress, or a string such as ``"lin_1.0_0.5"`` (see
+        remaining progress, or a string such as ``"lin_1.0_0.5"`` or ``"exp_1.0_0.5"`` (see
         :func:`~sb3_maddpg.common.schedules.make_schedule`); updated every env step
     :param max_grad_norm: each agent's gradient-norm clip (``None``: no clipping)
     :param actor_reg: weight of the L2 penalty on the actors' pre-activation outputs
@@ -66,6 +69,15 @@ class MADDPG(OffPolicyAlgorithm):
     :param verbose: 0 silent, 1 info, 2 debug
     :param seed: the random seed
     :param device: the torch device (``"auto"``: CUDA when available)
+    :param gumbel_estimator_kwargs: options of the estimator: ``n_samples`` (``"gumbel_rao"``,
+        default 10) or ``gap`` (``"gapped_straight_through"``, default 1.0)
+    :param n_sub_policies: policy ensembles: K sub-policies per agent, one drawn per agent at every
+        episode start, each trained on the transitions it acted in (1: no ensemble)
+    :param sub_policy_per_team: ensembles: agents of one team (``AgentSpec.teams``) draw one
+        shared index, so sub-policy ``k`` of a team always plays together
+    :param infer_policies: each agent fits models of the other agents' policies from their
+        actions, and its critic's target uses those models instead of the true target policies
+    :param inference_entropy_weight: ``lambda``, the entropy bonus of the inferred-policy fit
     :param _init_setup_model: build the networks now (``load`` passes ``False``)
     """
 
@@ -100,6 +112,11 @@ class MADDPG(OffPolicyAlgorithm):
         verbose: int = 0,
         seed: int | None = None,
         device: th.device | str = "auto",
+        gumbel_estimator_kwargs: dict[str, Any] | None = None,
+        n_sub_policies: int = 1,
+        sub_policy_per_team: bool = False,
+        infer_policies: bool = False,
+        inference_entropy_weight: float = 1e-3,
         _init_setup_model: bool = True,
     ) -> None:
         super().__init__(
@@ -127,14 +144,26 @@ class MADDPG(OffPolicyAlgorithm):
             supported_action_spaces=(spaces.Box, spaces.MultiDiscrete),
             support_multi_env=True,
         )
-        if gumbel_estimator not in ESTIMATORS:
-            raise ValueError(f"gumbel_estimator must be one of {ESTIMATORS}, got {gumbel_estimator!r}.")
+        try:
+            check_estimator(gumbel_estimator, gumbel_estimator_kwargs)
+        except ValueError as error:
+            raise ValueError(f"gumbel_estimator / gumbel_estimator_kwargs: {error}") from None
         if noise_type not in NOISE_TYPES:
             raise ValueError(f"noise_type must be one of {NOISE_TYPES}, got {noise_type!r}.")
+        if int(n_sub_policies) != n_sub_policies or n_sub_policies < 1:
+            raise ValueError(f"n_sub_policies must be a positive integer (1: no ensemble), got {n_sub_policies!r}.")
         self.exploration_noise, self.noise_type = exploration_noise, noise_type
         self.gumbel_estimator, self.gumbel_temperature = gumbel_estimator, gumbel_temperature
+        self.gumbel_estimator_kwargs = dict(gumbel_estimator_kwargs or {})
         self.max_grad_norm, self.actor_reg = max_grad_norm, actor_reg
+        self.n_sub_policies, self.sub_policy_per_team = int(n_sub_policies), sub_policy_per_team
+        self.infer_policies, self.inference_entropy_weight = infer_policies, inference_entropy_weight
         self.agent_spec: AgentSpec | None = None
+        # Ensembles: the sub-policies acting in the training envs, and those predict() uses (not saved).
+        self._rollout_sub_policies: np.ndarray | None = None
+        self._drawn_sub_policies: np.ndarray | None = None
+        self._fixed_sub_policies: np.ndarray | None = None
+        self._collecting = False
         if _init_setup_model:
             self._setup_model()
 
@@ -153,9 +182,16 @@ class MADDPG(OffPolicyAlgorithm):
         self.agent_spec = (
             self.agent_spec or env_spec or AgentSpec.from_spaces(self.observation_space, self.action_space)
         )
-        self.policy_kwargs = {**self.policy_kwargs, "agent_spec": self.agent_spec}
+        self.policy_kwargs = {**self.policy_kwargs, "agent_spec": self.agent_spec, **self._algorithm_policy_kwargs()}
         if self.replay_buffer_class is None:
             self.replay_buffer_class = MultiAgentReplayBuffer
+        if self.n_sub_policies > 1:
+            if not issubclass(self.replay_buffer_class, MultiAgentReplayBuffer):
+                raise ValueError(
+                    "Policy ensembles store the acting sub-policy with every transition: the replay buffer must be "
+                    f"a MultiAgentReplayBuffer (subclass), got {self.replay_buffer_class.__name__}."
+                )
+            self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "n_sub_policies": self.n_sub_policies}
         critic_input = self.policy_kwargs.get("critic_input", "auto")
         if issubclass(self.replay_buffer_class, MultiAgentReplayBuffer) and self.policy_class.critic_uses_state(
             self.agent_spec, critic_input
@@ -170,6 +206,18 @@ class MADDPG(OffPolicyAlgorithm):
             noise_class = NormalActionNoise if self.noise_type == "normal" else OrnsteinUhlenbeckActionNoise
             self.action_noise = noise_class(np.zeros(shape, np.float32), sigma * np.ones(shape, np.float32))
 
+    def _algorithm_policy_kwargs(self) -> dict[str, Any]:
+        """The options the algorithm owns but the policy builds networks for (only when on, so the
+        policy_kwargs of a default model stay as they were)."""
+        owned = {"n_sub_policies": (self.n_sub_policies, 1), "infer_policies": (self.infer_policies, False)}
+        for name, (value, _) in owned.items():
+            if name in self.policy_kwargs and self.policy_kwargs[name] != value:
+                raise ValueError(
+                    f"policy_kwargs[{name!r}]={self.policy_kwargs[name]!r} differs from the algorithm's "
+                    f"{name}={value!r}: set it on the algorithm, e.g. {type(self).__name__}(..., {name}=...)."
+                )
+        return {name: value for name, (value, default) in owned.items() if value != default}
+
     def _create_aliases(self) -> None:
         self.actor, self.actor_target = self.policy.actor, self.policy.actor_target
         self.critic, self.critic_target = self.policy.critic, self.policy.critic_target
@@ -177,51 +225,77 @@ class MADDPG(OffPolicyAlgorithm):
     # -- the update -----------------------------------------------------------------------------
     def train(self, gradient_steps: int, batch_size: int = 256) -> None:
         policy = self.policy
+        # How discrete actions are made differentiable (ignored for continuous actions).
+        gumbel = dict(temperature=self.temperature, estimator=self.gumbel_estimator, **self.gumbel_estimator_kwargs)
         policy.set_training_mode(True)
-        self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
-        critic_losses, actor_losses = [], []
+        self._update_learning_rate(self._optimizers())
+        critic_losses, actor_losses, inference_losses, inference_errors = [], [], [], []
         for _ in range(gradient_steps):
             self._n_updates += 1
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
             features, next_features = policy.features(data.observations), policy.features(data.next_observations)
             context = policy.critic_context(features.detach(), data.states)
             actions = policy.buffer_actions(data.actions)  # (B, N, A)
+            sub_policies = data.sub_policies  # ensembles: (B, N) the sub-policy each agent acted with, else None
 
-            # Critics: y_i = r_i + gamma * (1 - d_i) * Q'_i(x', mu'_1(o'_1), ..., mu'_N(o'_N))
+            # Inferred policies: agent i fits mu_hat_i^j to agent j's actions, for every pair i != j:
+            # maximise log mu_hat_i^j(a_j | o_j) + lambda * H(mu_hat_i^j)
+            if self.infer_policies:
+                inferred = policy.inferred_outputs(policy.inferred, features.detach())
+                log_prob, entropy = policy.inferred_log_prob_and_entropy(inferred, actions)
+                inference_loss = -(log_prob + self.inference_entropy_weight * entropy).mean(dim=1)  # one per pair
+                self._gradient_step(policy.inferred, inference_loss)
+
+            # Critics: y_i = r_i + gamma * (1 - d_i) * Q'_i(x', mu'_1(o'_1), ..., mu'_N(o'_N));
+            # with inferred policies critic i sees its models mu_hat'_i^j(o'_j) in place of mu'_j, j != i
             with th.no_grad():
-                next_outputs = policy.actor_outputs(self.actor_target, next_features)
-                next_actions = policy.differentiable_actions(next_outputs, self.temperature, self.gumbel_estimator)
+                next_outputs = policy.actor_outputs(self.actor_target, next_features, sub_policies)
+                next_actions = policy.differentiable_actions(next_outputs, **gumbel).transpose(0, 1)
+                if self.infer_policies:
+                    next_actions = policy.inferred_joint_actions(
+                        policy.inferred_target, next_features, next_actions, **gumbel
+                    )
                 next_context = policy.critic_context(next_features, data.next_states)
-                next_q = policy.q_values(self.critic_target, next_context, next_actions.transpose(0, 1))
+                next_q = policy.q_values(self.critic_target, next_context, next_actions)
                 target_q = data.agent_rewards.T + (1.0 - data.agent_dones.T) * self.gamma * next_q
             q = policy.q_values(self.critic, context, actions)
             critic_loss = (q - target_q).pow(2).mean(dim=1)  # one loss per agent
-            self.critic.optimizer.zero_grad()
-            critic_loss.sum().backward()
-            if self.max_grad_norm is not None:
-                clip_grad_norm_per_member(self.critic.parameters(), self.max_grad_norm)
-            self.critic.optimizer.step()
+            self._gradient_step(self.critic, critic_loss)
 
-            # Actors: maximise Q_i(x, a_1, ..., mu_i(o_i), ..., a_N), the others' actions from the buffer
-            outputs = policy.actor_outputs(self.actor, features)
-            own_actions = policy.differentiable_actions(outputs, self.temperature, self.gumbel_estimator)
+            # Actors: maximise Q_i(x, a_1, ..., mu_i(o_i), ..., a_N), the others' actions from the buffer, with an
+            # L2 penalty on mu_i's pre-activation output; ensembles: each sub-policy on the rows it acted in,
+            # averaged over the agent's K sub-policies
+            outputs = policy.actor_outputs(self.actor, features, sub_policies)
+            own_actions = policy.differentiable_actions(outputs, **gumbel)
             self.critic.requires_grad_(False)
             actor_q = policy.q_values(self.critic, context, actions, own_actions=own_actions)
             self.critic.requires_grad_(True)
-            mask = policy.act_mask[:, None].float()
-            output_l2 = (outputs.pow(2) * mask).sum(dim=(1, 2)) / mask.sum(dim=(1, 2)) / outputs.shape[1]
-            actor_loss = -actor_q.mean(dim=1) + self.actor_reg * output_l2
-            self.actor.optimizer.zero_grad()
-            actor_loss.sum().backward()
-            if self.max_grad_norm is not None:
-                clip_grad_norm_per_member(self.actor.parameters(), self.max_grad_norm)
-            self.actor.optimizer.step()
+            actor_loss = policy.sub_policy_mean(-actor_q + self.actor_reg * policy.output_l2(outputs), sub_policies)
+            self._gradient_step(self.actor, actor_loss)
 
             polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
             polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
             critic_losses.append(critic_loss.detach())
             actor_losses.append(actor_loss.detach())
+            if self.infer_policies:
+                polyak_update(policy.inferred.parameters(), policy.inferred_target.parameters(), self.tau)
+                inference_losses.append(inference_loss.detach())
+                inference_errors.append(policy.inferred_error(inferred.detach(), outputs.detach()))
         self._record_losses(th.stack(critic_losses).mean(0), th.stack(actor_losses).mean(0))
+        if self.infer_policies:
+            self._record_inference(th.stack(inference_losses).mean(0), th.stack(inference_errors).mean(0))
+
+    def _gradient_step(self, module: nn.Module, losses: th.Tensor) -> None:
+        """One optimizer step on the sum of the members' losses, each member's gradient norm clipped alone."""
+        module.optimizer.zero_grad()
+        losses.sum().backward()
+        if self.max_grad_norm is not None:
+            clip_grad_norm_per_member(module.parameters(), self.max_grad_norm)
+        module.optimizer.step()
+
+    def _optimizers(self) -> list[th.optim.Optimizer]:
+        optimizers = [self.actor.optimizer, self.critic.optimizer]
+        return [*optimizers, self.policy.inferred.optimizer] if self.infer_policies else optimizers
 
     # -- logging --------------------------------------------------------------------------------
     def _record_losses(self, critic_losses: th.Tensor, actor_losses: th.Tensor) -> None:
@@ -236,6 +310,15 @@ class MADDPG(OffPolicyAlgorithm):
         if self.agent_spec.discrete:
             self.logger.record("train/temperature", self.temperature)
 
+    def _record_inference(self, losses: th.Tensor, errors: th.Tensor) -> None:
+        """The inferred-policy fit: its loss, and its distance to the true policies, per observing agent."""
+        error_name = "inference_kl" if self.agent_spec.discrete else "inference_action_error"
+        self.logger.record("train/inference_loss", losses.mean().item())
+        self.logger.record(f"train/{error_name}", errors.mean().item())
+        per_observer = errors.view(self.agent_spec.n_agents, -1).mean(dim=1)  # pairs are observer-major
+        for name, error in zip(self.agent_spec.names, per_observer.tolist(), strict=True):
+            self.logger.record(f"train/{error_name}/{name}", error)
+
     def _on_step(self) -> None:
         self.temperature = self.temperature_schedule(self._current_progress_remaining)
 
@@ -249,7 +332,11 @@ class MADDPG(OffPolicyAlgorithm):
     ):
         if reset_num_timesteps or not hasattr(self, "agent_ep_info_buffer"):
             self.agent_ep_info_buffer: deque[dict[str, Any]] = deque(maxlen=self._stats_window_size)
-        return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+        result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+        rollout = self._rollout_sub_policies
+        if self.n_sub_policies > 1 and (reset_num_timesteps or rollout is None or len(rollout) != self.n_envs):
+            self._rollout_sub_policies = self._draw_sub_policies(self.n_envs)
+        return result
 
     def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
         super()._update_info_buffer(infos, dones)
@@ -279,7 +366,83 @@ class MADDPG(OffPolicyAlgorithm):
                 f"A NaN or inf reached the learner from {culprit}. Fix the env, or find the step with "
                 "stable_baselines3.common.vec_env.VecCheckNan."
             )
+        if self.n_sub_policies > 1:
+            replay_buffer.current_sub_policies = self._rollout_sub_policies
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+        if self.n_sub_policies > 1 and dones.any():
+            # An episode ended: each of its agents draws the sub-policy of the next episode.
+            self._rollout_sub_policies = self._rollout_sub_policies.copy()
+            self._rollout_sub_policies[dones] = self._draw_sub_policies(int(dones.sum()))
+
+    # -- policy ensembles -----------------------------------------------------------------------
+    def _draw_sub_policies(self, n_rows: int) -> np.ndarray:
+        teams = team_index(self.agent_spec.teams) if self.sub_policy_per_team else None
+        return draw_sub_policies(n_rows, self.n_sub_policies, self.agent_spec.n_agents, teams)
+
+    def set_sub_policies(self, indices: int | list[int] | np.ndarray | None) -> None:
+        """Choose the sub-policies :meth:`predict` acts with (policy ensembles).
+
+        :param indices: an int (every agent uses that sub-policy), one index per agent ``(N,)``,
+            or one row per observation ``(n_rows, N)``; ``None`` goes back to drawing: one
+            draw per agent, redrawn for the rows where ``predict``'s ``episode_start`` is set
+            (as ``evaluate_policy`` passes it)
+        """
+        if self.n_sub_policies == 1:
+            raise ValueError("set_sub_policies needs a policy ensemble: create the model with n_sub_policies > 1.")
+        n_agents = self.agent_spec.n_agents
+        self._fixed_sub_policies = (
+            None if indices is None else as_sub_policy_indices(indices, n_agents, self.n_sub_policies)
+        )
+
+    def _sub_policies_for_predict(
+        self, observation: np.ndarray, episode_start: np.ndarray | None, sub_policies: Any
+    ) -> np.ndarray:
+        if self._collecting:  # the training rollout: the sub-policies drawn for the training envs
+            return self._rollout_sub_policies
+        n_agents = self.agent_spec.n_agents
+        if sub_policies is not None:
+            return as_sub_policy_indices(sub_policies, n_agents, self.n_sub_policies)
+        if self._fixed_sub_policies is not None:
+            return self._fixed_sub_policies
+        n_rows = observation.shape[0] if np.ndim(observation) == 3 else 1
+        drawn = self._drawn_sub_policies
+        if drawn is None or len(drawn) != n_rows:
+            drawn = self._draw_sub_policies(n_rows)
+        elif episode_start is not None and np.any(episode_start):
+            starting = np.asarray(episode_start, dtype=bool).reshape(-1)
+            drawn = drawn.copy()
+            drawn[starting] = self._draw_sub_policies(int(starting.sum()))
+        self._drawn_sub_policies = drawn
+        return drawn
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+        sub_policies: int | list[int] | np.ndarray | None = None,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """SB3's ``predict``; with policy ensembles each agent acts with one sub-policy.
+
+        :param sub_policies: ensembles: the sub-policy of each agent for this call (an int, ``(N,)``
+            or ``(n_rows, N)``); by default those of :meth:`set_sub_policies`, or drawn ones,
+            redrawn where ``episode_start`` is set
+        """
+        if self.n_sub_policies > 1:
+            indices = self._sub_policies_for_predict(observation, episode_start, sub_policies)
+            self.policy.sub_policy_indices = th.as_tensor(indices, device=self.policy.device)
+        elif sub_policies is not None:
+            raise ValueError("sub_policies needs a policy ensemble: create the model with n_sub_policies > 1.")
+        return super().predict(observation, state, episode_start, deterministic)
+
+    def _sample_action(self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1):
+        # SB3's rollout calls predict(); the flag makes it act with the training envs' sub-policies.
+        self._collecting = True
+        try:
+            return super()._sample_action(learning_starts, action_noise, n_envs)
+        finally:
+            self._collecting = False
 
     # -- saving ---------------------------------------------------------------------------------
     def _excluded_save_params(self) -> list[str]:
@@ -291,10 +454,15 @@ class MADDPG(OffPolicyAlgorithm):
             "critic_target",
             "temperature_schedule",
             "agent_ep_info_buffer",
+            "_rollout_sub_policies",
+            "_drawn_sub_policies",
+            "_fixed_sub_policies",
+            "_collecting",
         ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
-        return ["policy", "actor.optimizer", "critic.optimizer"], []
+        modules = ["policy", "actor.optimizer", "critic.optimizer"]
+        return [*modules, "policy.inferred.optimizer"] if self.infer_policies else modules, []
 
     def save(
         self, path: str | pathlib.Path, exclude: list[str] | None = None, include: list[str] | None = None

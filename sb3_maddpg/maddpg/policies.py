@@ -11,7 +11,9 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
+from sb3_maddpg.common import opponent_models
 from sb3_maddpg.common.batched import BatchedMLP, BranchedCritic
+from sb3_maddpg.common.ensembles import select_sub_policies, sub_policy_mean
 from sb3_maddpg.common.gumbel import MASKED_LOGIT, sample_categorical, sample_gumbel_softmax
 from sb3_maddpg.envs.joint_env import AgentSpec
 
@@ -49,6 +51,13 @@ class MADDPGPolicy(BasePolicy):
         (for example a pretrained :mod:`~sb3_maddpg.common.autoencoder` encoder), applied for
         every agent before the actor and the critic; ``None`` uses the raw observations
     :param train_encoder: fine-tune the encoder with the actor's loss (else it stays frozen)
+    :param share_parameters: one actor and one critic shared by all agents, each fed a one-hot
+        agent id besides its inputs (homogeneous agents only: equal observation and action sizes)
+    :param n_sub_policies: K, the sub-policies per agent of a policy ensemble (the algorithm's
+        ``n_sub_policies`` sets it); the K x N actors are one batched network
+    :param infer_policies: also build each agent's approximations of the other agents'
+        policies (the algorithm's ``infer_policies`` sets it), see
+        :mod:`~sb3_maddpg.common.opponent_models`
     :param optimizer_class: optimizer class for actors and critics
     :param optimizer_kwargs: extra optimizer arguments
     """
@@ -67,6 +76,9 @@ class MADDPGPolicy(BasePolicy):
         critic_input: str = "auto",
         observation_encoder: nn.Module | None = None,
         train_encoder: bool = False,
+        share_parameters: bool = False,
+        n_sub_policies: int = 1,
+        infer_policies: bool = False,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
     ) -> None:
@@ -88,13 +100,42 @@ class MADDPGPolicy(BasePolicy):
         self.observation_encoder, self.train_encoder = observation_encoder, train_encoder
         self.discrete = self.agent_spec.discrete
         self.n_agents, self.act_dim = self.agent_spec.n_agents, self.agent_spec.max_act_dim
+        self.share_parameters = share_parameters
+        self.n_sub_policies = n_sub_policies
+        self.infer_policies = infer_policies
+        self._check_options()
         if observation_encoder is not None:
             observation_encoder.requires_grad_(train_encoder)
         act_mask = th.zeros(self.n_agents, self.act_dim, dtype=th.bool)
         for i, dim in enumerate(self.agent_spec.act_dims):
             act_mask[i, :dim] = True
         self.register_buffer("act_mask", act_mask)
+        self.register_buffer("agent_ids", th.eye(self.n_agents), persistent=False)
+        if infer_policies:
+            observers, others = opponent_models.agent_pairs(self.n_agents)
+            self.register_buffer("pair_observers", observers, persistent=False)
+            self.register_buffer("pair_others", others, persistent=False)
+        #: The sub-policy of each agent that :meth:`_predict` acts with, ``(rows, N)`` (ensembles);
+        #: the algorithm sets it, ``None`` draws one per row and agent.
+        self.sub_policy_indices: th.Tensor | None = None
         self._build(lr_schedule)
+
+    def _check_options(self) -> None:
+        spec = self.agent_spec
+        if self.share_parameters and (len(set(spec.obs_dims)) > 1 or len(set(spec.act_dims)) > 1):
+            raise ValueError(
+                "share_parameters=True needs homogeneous agents (one network serves them all), but the agents "
+                f"differ: obs dims {dict(zip(spec.names, spec.obs_dims, strict=True))}, action dims "
+                f"{dict(zip(spec.names, spec.act_dims, strict=True))}. Use share_parameters=False (one network "
+                "per agent, batched)."
+            )
+        if int(self.n_sub_policies) != self.n_sub_policies or self.n_sub_policies < 1:
+            raise ValueError(f"n_sub_policies must be a positive integer, got {self.n_sub_policies!r}.")
+        if self.infer_policies and not self.centralised_critic:
+            raise ValueError(
+                "infer_policies=True replaces the other agents' policies in a centralised critic's target; "
+                f"{type(self).__name__}'s critics see only their own agent. Use MADDPG for inferred policies."
+            )
 
     @classmethod
     def critic_uses_state(cls, agent_spec: AgentSpec, critic_input: str = "auto") -> bool:
@@ -117,12 +158,17 @@ class MADDPGPolicy(BasePolicy):
             return self.agent_spec.max_obs_dim
         return int(self.observation_encoder.latent_dim)
 
+    @property
+    def id_dim(self) -> int:
+        """Size of the one-hot agent id that shared networks are fed (0 without sharing)."""
+        return self.n_agents if self.share_parameters else 0
+
     def critic_context_dim(self) -> int:
         if not self.centralised_critic:
-            return self.feature_dim
+            return self.feature_dim + self.id_dim
         if self.uses_state:
-            return int(self.agent_spec.state_dim)
-        return self.n_agents * self.feature_dim
+            return int(self.agent_spec.state_dim) + self.id_dim
+        return self.n_agents * self.feature_dim + self.id_dim
 
     def critic_action_dim(self) -> int:
         return self.n_agents * self.act_dim if self.centralised_critic else self.act_dim
@@ -144,15 +190,30 @@ class MADDPGPolicy(BasePolicy):
         )
         self.actor_target.requires_grad_(False)
         self.critic_target.requires_grad_(False)
+        if self.infer_policies:
+            self.inferred = self._make_inferred(pi_arch)
+            self.inferred_target = self._make_inferred(pi_arch)
+            self.inferred_target.load_state_dict(self.inferred.state_dict())
+            self.inferred.optimizer = self.optimizer_class(
+                self.inferred.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+            )
+            self.inferred_target.requires_grad_(False)
 
     def _make_actor(self, hidden: list[int]) -> BatchedMLP:
-        return BatchedMLP(self.n_agents, self.feature_dim, hidden, self.act_dim, self.activation_fn)
+        members = self.n_sub_policies * (1 if self.share_parameters else self.n_agents)
+        return BatchedMLP(members, self.feature_dim + self.id_dim, hidden, self.act_dim, self.activation_fn)
 
     def _make_critic(self, hidden: list[int]) -> nn.Module:
         context, actions = self.critic_context_dim(), self.critic_action_dim()
+        members = 1 if self.share_parameters else self.n_agents
         if self.critic_branch_size is not None:
-            return BranchedCritic(self.n_agents, context, actions, self.critic_branch_size, hidden, self.activation_fn)
-        return BatchedMLP(self.n_agents, context + actions, hidden, 1, self.activation_fn)
+            return BranchedCritic(members, context, actions, self.critic_branch_size, hidden, self.activation_fn)
+        return BatchedMLP(members, context + actions, hidden, 1, self.activation_fn)
+
+    def _make_inferred(self, hidden: list[int]) -> BatchedMLP:
+        """One member per (observer, other) pair: observer i's model of agent j's policy, from o_j."""
+        out = opponent_models.output_dim(self.act_dim, self.discrete)
+        return BatchedMLP(len(self.pair_observers), self.feature_dim, hidden, out, self.activation_fn)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -164,6 +225,9 @@ class MADDPGPolicy(BasePolicy):
             critic_input=self.critic_input,
             observation_encoder=self.observation_encoder,
             train_encoder=self.train_encoder,
+            share_parameters=self.share_parameters,
+            n_sub_policies=self.n_sub_policies,
+            infer_policies=self.infer_policies,
             optimizer_class=self.optimizer_class,
             optimizer_kwargs=self.optimizer_kwargs,
         )
@@ -177,15 +241,48 @@ class MADDPGPolicy(BasePolicy):
         with th.set_grad_enabled(self.train_encoder and th.is_grad_enabled()):
             return self.observation_encoder(obs)
 
-    def actor_outputs(self, actor: nn.Module, features: th.Tensor) -> th.Tensor:
-        """Pre-activation actor outputs ``(N, B, act_dim)``: logits, or the input of the tanh."""
-        return actor(features.transpose(0, 1))
+    def actor_outputs(self, actor: nn.Module, features: th.Tensor, sub_policies: th.Tensor | None = None) -> th.Tensor:
+        """Pre-activation actor outputs ``(N, B, act_dim)``: logits, or the input of the tanh.
 
-    def differentiable_actions(self, outputs: th.Tensor, temperature: float, estimator: str) -> th.Tensor:
-        """Actions the critic can differentiate through, ``(N, B, act_dim)``, padded dims zero."""
+        :param actor: ``self.actor`` or ``self.actor_target``
+        :param features: ``(B, N, feature_dim)``
+        :param sub_policies: ensembles: ``(B, N)`` (or ``(1, N)``) the sub-policy each agent acts
+            with in each row; all K run in the batched pass, then each row keeps its own
+        """
+        inputs = features.transpose(0, 1)  # (N, B, F): member i reads agent i's row
+        if not self.share_parameters and self.n_sub_policies == 1:
+            return actor(inputs)
+        if self.share_parameters:  # one member reads every agent's row, told apart by the id
+            inputs = self._with_agent_ids(inputs).flatten(0, 1).unsqueeze(0)  # (1, N * B, F + N)
+        if self.n_sub_policies > 1:
+            inputs = inputs.repeat(self.n_sub_policies, 1, 1)  # member k * N + i: sub-policy k of agent i
+        outputs = actor(inputs).reshape(self.n_sub_policies, self.n_agents, features.shape[0], self.act_dim)
+        if self.n_sub_policies == 1:
+            return outputs[0]
+        if sub_policies is None:
+            raise ValueError("An ensemble's actor outputs need the sub-policy of each agent (sub_policies).")
+        return select_sub_policies(outputs, sub_policies)
+
+    def _with_agent_ids(self, inputs: th.Tensor) -> th.Tensor:
+        """Append each agent's one-hot id to its rows: ``(N, B, D)`` -> ``(N, B, D + N)``."""
+        ids = self.agent_ids[:, None, :].expand(-1, inputs.shape[1], -1)
+        return th.cat([inputs, ids], dim=-1)
+
+    def output_l2(self, outputs: th.Tensor) -> th.Tensor:
+        """``(N, B)``: each row's mean squared pre-activation output over the agent's real action dims."""
+        mask = self.act_mask[:, None].to(outputs.dtype)
+        return (outputs.pow(2) * mask).sum(dim=-1) / mask.sum(dim=-1)
+
+    def differentiable_actions(
+        self, outputs: th.Tensor, temperature: float, estimator: str, **estimator_options: float
+    ) -> th.Tensor:
+        """Actions the critic can differentiate through, ``(N, B, act_dim)``, padded dims zero.
+
+        :param estimator_options: the discrete estimator's options (``n_samples``, ``gap``)
+        """
         if self.discrete:
             logits = outputs.masked_fill(~self.act_mask[:, None], MASKED_LOGIT)
-            return sample_gumbel_softmax(logits, temperature, estimator)
+            return sample_gumbel_softmax(logits, temperature, estimator, **estimator_options)
         return th.tanh(outputs) * self.act_mask[:, None]
 
     def buffer_actions(self, actions: th.Tensor) -> th.Tensor:
@@ -197,9 +294,11 @@ class MADDPGPolicy(BasePolicy):
     def critic_context(self, features: th.Tensor, states: th.Tensor | None) -> th.Tensor:
         """What each critic sees besides the actions, ``(N, B, context_dim)``."""
         if not self.centralised_critic:
-            return features.transpose(0, 1)
-        context = states if self.uses_state else features.flatten(1)
-        return context.unsqueeze(0).expand(self.n_agents, -1, -1)
+            context = features.transpose(0, 1)
+        else:
+            context = states if self.uses_state else features.flatten(1)
+            context = context.unsqueeze(0).expand(self.n_agents, -1, -1)
+        return self._with_agent_ids(context) if self.share_parameters else context
 
     def q_values(
         self,
@@ -212,26 +311,106 @@ class MADDPGPolicy(BasePolicy):
 
         :param critic: ``self.critic`` or ``self.critic_target``
         :param context: from :meth:`critic_context`
-        :param actions: the joint action ``(B, N, act_dim)`` all critics see
+        :param actions: the joint action ``(B, N, act_dim)`` all critics see, or ``(N, B, N, act_dim)``
+            a joint action per critic (inferred policies: each critic's own models of the others)
         :param own_actions: ``(N, B, act_dim)``: when given, critic ``i`` sees ``own_actions[i]``
             in agent ``i``'s slot instead (the actor update's ``a_i = mu_i(o_i)``)
         """
         if not self.centralised_critic:
             critic_actions = actions.transpose(0, 1) if own_actions is None else own_actions
+        elif actions.dim() == 4:
+            critic_actions = actions.flatten(2)
         elif own_actions is None:
             critic_actions = actions.flatten(1).unsqueeze(0).expand(self.n_agents, -1, -1)
         else:
             own_slot = th.eye(self.n_agents, dtype=th.bool, device=actions.device).view(self.n_agents, 1, -1, 1)
             joint = th.where(own_slot, own_actions.transpose(0, 1).unsqueeze(0), actions.unsqueeze(0))
             critic_actions = joint.flatten(2)
-        return critic(th.cat([context, critic_actions], dim=-1)).squeeze(-1)
+        inputs = th.cat([context, critic_actions], dim=-1)
+        if self.share_parameters:  # the shared critic reads every agent's rows (with its id in the context)
+            return critic(inputs.flatten(0, 1).unsqueeze(0)).view(self.n_agents, -1)
+        return critic(inputs).squeeze(-1)
+
+    # -- inferred policies of the other agents ------------------------------------------------
+    def inferred_outputs(self, inferred: nn.Module, features: th.Tensor) -> th.Tensor:
+        """``(P, B, D)``: pair ``(i, j)``'s model of agent ``j``'s policy, evaluated on ``o_j``.
+
+        :param inferred: ``self.inferred`` or ``self.inferred_target``
+        :param features: ``(B, N, feature_dim)``
+        """
+        return inferred(features.transpose(0, 1)[self.pair_others])
+
+    def inferred_log_prob_and_entropy(self, outputs: th.Tensor, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """``(P, B)`` log-likelihood of agent ``j``'s buffer actions under pair ``(i, j)``'s model, and its entropy.
+
+        :param outputs: from :meth:`inferred_outputs`
+        :param actions: ``(B, N, act_dim)`` from :meth:`buffer_actions`
+        """
+        others_actions = actions.transpose(0, 1)[self.pair_others]
+        return opponent_models.log_prob_and_entropy(outputs, others_actions, self._pair_mask(), self.discrete)
+
+    def inferred_joint_actions(
+        self,
+        inferred: nn.Module,
+        features: th.Tensor,
+        actions: th.Tensor,
+        temperature: float,
+        estimator: str,
+        **options,
+    ) -> th.Tensor:
+        """Each critic's joint action with its models of the other agents: ``(N, B, N, act_dim)``.
+
+        Critic ``i`` keeps ``actions[:, i]`` (its own agent's action) and sees, for every other
+        agent ``j``, the action of its model ``mu_hat_i^j(o_j)``.
+
+        :param inferred: ``self.inferred`` or ``self.inferred_target``
+        :param features: ``(B, N, feature_dim)``
+        :param actions: ``(B, N, act_dim)`` the agents' own actions (their target policies')
+        """
+        outputs = self.inferred_outputs(inferred, features)
+        modelled = opponent_models.approximate_actions(
+            outputs, self._pair_mask(), self.discrete, temperature, estimator, **options
+        )
+        joint = actions.unsqueeze(0).repeat(self.n_agents, 1, 1, 1)
+        joint[self.pair_observers, :, self.pair_others] = modelled
+        return joint
+
+    def inferred_error(self, outputs: th.Tensor, actor_outputs: th.Tensor) -> th.Tensor:
+        """``(P,)`` distance of each model to the true policy (KL, or mean action error) on the batch.
+
+        :param outputs: from :meth:`inferred_outputs`
+        :param actor_outputs: ``(N, B, act_dim)`` the true policies' outputs on the same rows
+        """
+        return opponent_models.approximation_error(
+            outputs, actor_outputs[self.pair_others], self._pair_mask(), self.discrete
+        )
+
+    def _pair_mask(self) -> th.Tensor:
+        return self.act_mask[self.pair_others][:, None]
+
+    def sub_policy_mean(self, values: th.Tensor, sub_policies: th.Tensor | None) -> th.Tensor:
+        """``(N,)``: the mean over the batch, or with ensembles each agent's mean over its K
+        sub-policies of every sub-policy's mean over the rows it acted in (the paper's ensemble
+        objective); see :func:`~sb3_maddpg.common.ensembles.sub_policy_mean`."""
+        return sub_policy_mean(values, sub_policies, self.n_sub_policies)
 
     # -- SB3's interface ----------------------------------------------------------------------
     def forward(self, observation: th.Tensor, deterministic: bool = True) -> th.Tensor:
         return self._predict(observation, deterministic=deterministic)
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> th.Tensor:
-        outputs = self.actor_outputs(self.actor, self.features(observation.float())).transpose(0, 1)
+        features = self.features(observation.float())
+        sub_policies = None
+        if self.n_sub_policies > 1:
+            sub_policies = self.sub_policy_indices
+            if sub_policies is None:
+                sub_policies = th.randint(self.n_sub_policies, features.shape[:2], device=features.device)
+            elif sub_policies.shape[0] not in (1, features.shape[0]):
+                raise ValueError(
+                    f"{sub_policies.shape[0]} rows of sub-policy indices for {features.shape[0]} observations: "
+                    "set one row per observation, or a single row for all."
+                )
+        outputs = self.actor_outputs(self.actor, features, sub_policies).transpose(0, 1)
         if not self.discrete:
             # Exploration noise is added by the algorithm, as in SB3's TD3.
             return th.tanh(outputs) * self.act_mask
@@ -241,4 +420,6 @@ class MADDPGPolicy(BasePolicy):
     def set_training_mode(self, mode: bool) -> None:
         self.actor.train(mode)
         self.critic.train(mode)
+        if self.infer_policies:
+            self.inferred.train(mode)
         self.training = mode
