@@ -60,6 +60,16 @@ def test_save_load_round_trip(tmp_path, algo, continuous):
         assert loaded.agent_spec == model.agent_spec
 
 
+def test_loading_to_predict_allocates_no_full_replay_buffer(tmp_path):
+    MADDPG("MlpPolicy", SPREAD, **FAST).save(tmp_path / "m")
+    predict_only = MADDPG.load(tmp_path / "m")
+    assert predict_only.replay_buffer.buffer_size == 1
+    predict_only.set_env(gym.make(SPREAD))
+    predict_only.learn(60)
+    assert predict_only.replay_buffer.buffer_size == 2000 and predict_only.replay_buffer.size() == 60
+    assert MADDPG.load(tmp_path / "m", env=gym.make(SPREAD)).replay_buffer.buffer_size == 2000
+
+
 def test_resume_training_after_load(tmp_path):
     model = MADDPG("MlpPolicy", SPREAD, **FAST).learn(120)
     model.save(tmp_path / "m")

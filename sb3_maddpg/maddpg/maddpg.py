@@ -197,7 +197,13 @@ class MADDPG(OffPolicyAlgorithm):
             self.agent_spec, critic_input
         ):
             self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "state_dim": self.agent_spec.state_dim}
-        super()._setup_model()
+        # Without an env (a model loaded to predict) a one-transition buffer will do:
+        # _setup_learn builds the full one if the model is given an env and trained.
+        full_size, self.buffer_size = self.buffer_size, self.buffer_size if self.env is not None else 1
+        try:
+            super()._setup_model()
+        finally:
+            self.buffer_size = full_size
         self._create_aliases()
         self.temperature_schedule = make_schedule(self.gumbel_temperature)
         self.temperature = self.temperature_schedule(1.0)
@@ -332,6 +338,17 @@ class MADDPG(OffPolicyAlgorithm):
     ):
         if reset_num_timesteps or not hasattr(self, "agent_ep_info_buffer"):
             self.agent_ep_info_buffer: deque[dict[str, Any]] = deque(maxlen=self._stats_window_size)
+        buffer = self.replay_buffer
+        if buffer is not None and buffer.size() == 0 and buffer.buffer_size < max(self.buffer_size // self.n_envs, 1):
+            self.replay_buffer = self.replay_buffer_class(
+                self.buffer_size,
+                self.observation_space,
+                self.action_space,
+                device=self.device,
+                n_envs=self.n_envs,
+                optimize_memory_usage=self.optimize_memory_usage,
+                **self.replay_buffer_kwargs,
+            )
         result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
         rollout = self._rollout_sub_policies
         if self.n_sub_policies > 1 and (reset_num_timesteps or rollout is None or len(rollout) != self.n_envs):
