@@ -211,7 +211,9 @@ def test_playback_loads_without_a_training_size_buffer(trained):
     loader = registration._PlaybackLoader(MADDPG)
     model = loader.load(first / f"{DASHED}.zip")
     assert type(model) is MADDPG and model.replay_buffer.buffer_size == 1
-    assert MADDPG.load(first / f"{DASHED}.zip").replay_buffer.buffer_size == 2000
+    # enjoy loads with an env: without the playback loader that reserves the training-size buffer.
+    assert MADDPG.load(first / f"{DASHED}.zip", env=gym.make(ENV)).replay_buffer.buffer_size == 2000
+    assert loader.load(first / f"{DASHED}.zip", env=gym.make(ENV)).replay_buffer.buffer_size == 1
 
 
 def test_record_video_writes_a_file(trained):
