@@ -34,12 +34,13 @@ import sb3_maddpg  # noqa: F401
 from sb3_maddpg import IDDPG, MADDPG
 from sb3_maddpg.common.callbacks import MetricsEvalCallback
 from sb3_maddpg.common.evaluation import RandomPolicy, evaluate_agents
+from sb3_maddpg.zoo.presets import FAST_HYPERPARAMS
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 ALGOS = {"MADDPG": MADDPG, "IDDPG": IDDPG}
-FAST = dict(learning_rate=1e-3, batch_size=256, train_freq=4, learning_starts=1000, gamma=0.95, tau=0.01)
+FAST = FAST_HYPERPARAMS
 #: 500-step episodes want a longer horizon; Discrete(5) actions through an annealed straight-through estimator.
 PRESSUREPLATE = dict(FAST, gamma=0.99, gumbel_estimator="straight_through", gumbel_temperature="lin_1.0_0.5")
 

@@ -29,12 +29,9 @@ import sb3_maddpg  # noqa: F401
 from sb3_maddpg import MADDPG
 from sb3_maddpg.common.evaluation import RandomPolicy, evaluate_agents
 from sb3_maddpg.envs.rendering import save_gif
+from sb3_maddpg.zoo.presets import FAST_HYPERPARAMS, PAPER_HYPERPARAMS
 
 TASKS = {"trace": "sb3_maddpg/ImageTracing-v0", "fill": "sb3_maddpg/ImageFilling-v0"}
-#: The fast preset; the warm-up is a tenth of training, at most 1024 episodes.
-SCHEDULE = dict(learning_rate=1e-3, batch_size=256, train_freq=4, gradient_steps=1, gamma=0.95, tau=0.01)
-#: The MADDPG paper's loop (see docs/hyperparameters.rst).
-PAPER_SCHEDULE = dict(learning_rate=1e-2, batch_size=1024, train_freq=100, gradient_steps=1, gamma=0.95, tau=0.01)
 
 
 def parse_args() -> argparse.Namespace:
@@ -72,8 +69,9 @@ def main() -> None:
 
         timesteps = args.episodes * 25
         warm_up = min(1024 * 25, timesteps // 10)
-        schedule = PAPER_SCHEDULE if args.paper else SCHEDULE
-        model = MADDPG("MlpPolicy", make_env(), seed=args.seed, learning_starts=warm_up, **schedule)
+        # The warm-up is a tenth of training, at most the paper's 1024 episodes.
+        schedule = {**(PAPER_HYPERPARAMS if args.paper else FAST_HYPERPARAMS), "learning_starts": warm_up}
+        model = MADDPG("MlpPolicy", make_env(), seed=args.seed, **schedule)
         start = time.process_time()
         model.learn(timesteps)
         cpu = time.process_time() - start
@@ -103,7 +101,7 @@ def main() -> None:
         import imageio.v3 as iio
 
         iio.imwrite(args.out / f"{task}_final.png", np.hstack([trained_frames[-1], random_frames[-1]]))
-    (args.out / "results.json").write_text(json.dumps(results, indent=2))
+    (args.out / "results.json").write_text(json.dumps(results, indent=2, default=str))
     print(f"Wrote {args.out}/results.json, <task>.gif and <task>_final.png (left: MADDPG, right: random)")
 
 

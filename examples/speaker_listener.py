@@ -25,13 +25,12 @@ from sb3_maddpg import IDDPG, MADDPG
 from sb3_maddpg.common.callbacks import MetricsEvalCallback
 from sb3_maddpg.common.evaluation import RandomPolicy, evaluate_agents
 from sb3_maddpg.envs.rendering import save_gif
+from sb3_maddpg.zoo.presets import FAST_HYPERPARAMS
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 ENV_ID = "sb3_maddpg/SimpleSpeakerListener-v0"
-#: The demo's hyperparameters: the paper's networks and discount, updates every 4 steps.
-HYPERPARAMS = dict(learning_rate=1e-3, batch_size=256, train_freq=4, learning_starts=1000, gamma=0.95, tau=0.01)
 
 
 def parse_args() -> argparse.Namespace:
@@ -50,7 +49,7 @@ def train(algo: type[MADDPG], args: argparse.Namespace) -> tuple[MADDPG, list[di
         return gym.make(ENV_ID, continuous_actions=not args.discrete)
 
     curve = MetricsEvalCallback(make_env, eval_freq=max(args.timesteps // 10, 1), n_episodes=20)
-    model = algo("MlpPolicy", make_env(), seed=args.seed, **HYPERPARAMS)
+    model = algo("MlpPolicy", make_env(), seed=args.seed, **FAST_HYPERPARAMS)
     start = time.process_time()
     model.learn(args.timesteps, callback=curve, progress_bar=False)
     return model, curve.history, time.process_time() - start

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import pathlib
 from collections import deque
 from typing import Any, ClassVar, TypeVar
@@ -227,6 +228,12 @@ class MADDPG(OffPolicyAlgorithm):
     def _create_aliases(self) -> None:
         self.actor, self.actor_target = self.policy.actor, self.policy.actor_target
         self.critic, self.critic_target = self.policy.critic, self.policy.critic_target
+        # Every (online, target) parameter pair, listed once: one Polyak step per update covers them all.
+        pairs = [(self.critic, self.critic_target), (self.actor, self.actor_target)]
+        if self.infer_policies:
+            pairs.append((self.policy.inferred, self.policy.inferred_target))
+        self._online_params = [p for online, _ in pairs for p in online.parameters()]
+        self._target_params = [p for _, target in pairs for p in target.parameters()]
 
     # -- the update -----------------------------------------------------------------------------
     def train(self, gradient_steps: int, batch_size: int = 256) -> None:
@@ -279,12 +286,10 @@ class MADDPG(OffPolicyAlgorithm):
             actor_loss = policy.sub_policy_mean(-actor_q + self.actor_reg * policy.output_l2(outputs), sub_policies)
             self._gradient_step(self.actor, actor_loss)
 
-            polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
-            polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
+            polyak_update(self._online_params, self._target_params, self.tau)  # critics, actors (, inferred)
             critic_losses.append(critic_loss.detach())
             actor_losses.append(actor_loss.detach())
             if self.infer_policies:
-                polyak_update(policy.inferred.parameters(), policy.inferred_target.parameters(), self.tau)
                 inference_losses.append(inference_loss.detach())
                 inference_errors.append(policy.inferred_error(inferred.detach(), outputs.detach()))
         self._record_losses(th.stack(critic_losses).mean(0), th.stack(actor_losses).mean(0))
@@ -375,7 +380,10 @@ class MADDPG(OffPolicyAlgorithm):
 
     # -- guards ---------------------------------------------------------------------------------
     def _store_transition(self, replay_buffer, buffer_action, new_obs, reward, dones, infos) -> None:
-        if not (np.isfinite(new_obs).all() and np.isfinite(reward).all()):
+        # One reduction per step: a NaN or inf anywhere makes the sum non-finite (then find the agent).
+        if not math.isfinite(float(new_obs.sum()) + float(reward.sum())) and not (
+            np.isfinite(new_obs).all() and np.isfinite(reward).all()
+        ):
             agent_has_nan = ~np.isfinite(new_obs).all(axis=(0, 2))
             which = np.nonzero(agent_has_nan)[0]
             culprit = f"agent {self.agent_spec.names[which[0]]!r}" if len(which) else "the team reward"
@@ -471,6 +479,8 @@ class MADDPG(OffPolicyAlgorithm):
             "critic_target",
             "temperature_schedule",
             "agent_ep_info_buffer",
+            "_online_params",
+            "_target_params",
             "_rollout_sub_policies",
             "_drawn_sub_policies",
             "_fixed_sub_policies",

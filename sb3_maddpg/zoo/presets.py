@@ -42,6 +42,17 @@ PAPER_HYPERPARAMS: dict[str, Any] = {
     "policy_kwargs": {"net_arch": [64, 64], "activation_fn": nn.ReLU},
 }
 
+#: The fast preset of the examples, the learning tests and ``benchmarks/reproduce.py``: the
+#: paper's discount and networks with an update every 4 env steps (batch 256, Adam at 1e-3).
+FAST_HYPERPARAMS: dict[str, Any] = {
+    "learning_rate": 1e-3,
+    "batch_size": 256,
+    "train_freq": 4,
+    "learning_starts": 1000,
+    "gamma": 0.95,
+    "tau": 0.01,
+}
+
 #: Keyword arguments of the environment: 25-step episodes.
 PAPER_ENV_KWARGS: dict[str, Any] = {"max_cycles": 25}
 
