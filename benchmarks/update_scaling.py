@@ -124,20 +124,25 @@ class LoopMADDPG:
 
 
 def update_flops(n_agents: int, batch: int) -> float:
-    """Floating-point operations of one update, from the layer sizes (2 per multiply-add).
+    """Floating-point operations the batched update performs, from the layer sizes (2 per multiply-add).
 
-    Passes: actor target and actor forward (1 each), actor backward (2); critic target,
-    critic and actor-loss critic forward (1 each), critic backward (2), the actor loss's
-    backward through the critic (1, input gradients only).
+    Forward: actor target and actor; critic target, critic and the actor loss's critic pass. Backward:
+    every actor and critic weight gradient, and the input gradients of every layer after the first. The
+    first layer needs none (its input is observations and buffer actions), except the own action's
+    rows in the actor loss's pass. The loop also computes the critic's weight gradients and its whole
+    first-layer input gradient in the actor loss's backward pass, which the batched update skips.
     """
     obs_dim = 6 * n_agents
 
-    def macs(sizes: list[int]) -> int:
-        return sum(a * b for a, b in itertools.pairwise(sizes))
+    def macs(sizes: list[int]) -> tuple[int, int]:
+        layers = [a * b for a, b in itertools.pairwise(sizes)]
+        return sum(layers), sum(layers[1:])
 
-    actor = macs([obs_dim, *HIDDEN, ACT_DIM])
-    critic = macs([n_agents * (obs_dim + ACT_DIM), *HIDDEN, 1])
-    return 2.0 * n_agents * batch * (4 * actor + 6 * critic)
+    actor, actor_later = macs([obs_dim, *HIDDEN, ACT_DIM])
+    critic, critic_later = macs([n_agents * (obs_dim + ACT_DIM), *HIDDEN, 1])
+    own_action_rows = ACT_DIM * HIDDEN[0]
+    per_agent = (3 * actor + actor_later) + (4 * critic + 2 * critic_later + own_action_rows)
+    return 2.0 * n_agents * batch * per_agent
 
 
 def seconds_per_call(fn, repeats: int, min_time: float = 1.0) -> float:

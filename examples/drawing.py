@@ -40,6 +40,13 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument("--paper", action="store_true", help="the paper's update schedule and learning rate")
     parser.add_argument("--agents", type=int, default=20)
     parser.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS))
+    parser.add_argument(
+        "--credit",
+        default="team",
+        choices=["team", "difference"],
+        help="the env's credit option: the seed's shared term for everyone, or each agent's difference reward",
+    )
+    parser.add_argument("--share-parameters", action="store_true", help="one actor and one critic for all agents")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--eval-episodes", type=int, default=100)
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/drawing"))
@@ -62,7 +69,7 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     results = {}
     for task in args.tasks:
-        env_kwargs = dict(n_agents=args.agents)
+        env_kwargs = dict(n_agents=args.agents, credit=args.credit)
 
         def make_env(env_id: str = TASKS[task], env_kwargs: dict = env_kwargs) -> gym.Env:
             return gym.make(env_id, **env_kwargs)
@@ -71,7 +78,8 @@ def main() -> None:
         warm_up = min(1024 * 25, timesteps // 10)
         # The warm-up is a tenth of training, at most the paper's 1024 episodes.
         schedule = {**(PAPER_HYPERPARAMS if args.paper else FAST_HYPERPARAMS), "learning_starts": warm_up}
-        model = MADDPG("MlpPolicy", make_env(), seed=args.seed, **schedule)
+        policy_kwargs = dict(share_parameters=args.share_parameters)
+        model = MADDPG("MlpPolicy", make_env(), seed=args.seed, policy_kwargs=policy_kwargs, **schedule)
         start = time.process_time()
         model.learn(timesteps)
         cpu = time.process_time() - start
@@ -86,6 +94,8 @@ def main() -> None:
             "episodes": args.episodes,
             "agents": args.agents,
             "hyperparameters": schedule,
+            "env_kwargs": env_kwargs,
+            "policy_kwargs": policy_kwargs,
         }
         print(f"{task}: {args.episodes} episodes, {args.agents} agents, {cpu / 60:.1f} CPU min")
         for key in trained_eval:

@@ -66,6 +66,30 @@ def test_actor_update_sees_own_action_in_own_slot_only():
     assert own.grad[1].abs().sum() > 0 and own.grad[[0, 2]].abs().sum() == 0
 
 
+@pytest.mark.parametrize("algo", [MADDPG, IDDPG])
+def test_split_first_layer_matches_the_plain_critic(algo):
+    """The actor update's critic pass (first layer split at the own action) equals the critic on the
+    concatenated input, in value and in the gradient to the own actions, and leaves the critic's
+    weights without gradients."""
+    policy = algo("MlpPolicy", SPREAD, **FAST).policy
+    obs, actions = th.randn(7, 3, 18), th.rand(7, 3, 5) * 2 - 1
+    own = (th.rand(3, 7, 5) * 2 - 1).requires_grad_(True)
+    context = policy.critic_context(obs, None)
+    fast = policy.q_values(policy.critic, context, actions, own_actions=own)
+    (fast_grad,) = th.autograd.grad(fast.sum(), own)
+    if policy.centralised_critic:
+        joint = actions.unsqueeze(0).repeat(3, 1, 1, 1)
+        joint[th.arange(3), :, th.arange(3)] = own
+        inputs = th.cat([context, joint.flatten(2)], dim=-1)
+    else:
+        inputs = th.cat([context, own], dim=-1)
+    plain = policy.critic(inputs).squeeze(-1)
+    (plain_grad,) = th.autograd.grad(plain.sum(), own)
+    assert th.allclose(fast, plain, atol=1e-5) and th.allclose(fast_grad, plain_grad, atol=1e-5)
+    assert all(p.grad is None for p in policy.critic.parameters())
+    assert all(p.requires_grad for p in policy.critic.parameters())
+
+
 def test_train_changes_every_agents_networks_and_tracks_targets():
     model = MADDPG("MlpPolicy", SPREAD, **FAST).learn(100)
     before = {k: v.clone() for k, v in model.policy.state_dict().items()}

@@ -35,6 +35,9 @@ from sb3_maddpg.envs.particle import (
     movement_action_space,
 )
 
+#: How the shared term is credited to the agents (see ``credit``).
+CREDITS = ("team", "difference")
+
 #: Contour points (equally spaced along the outer ring) in the global state.
 STATE_CONTOUR_POINTS = 32
 _MAX_IMAGE_TRIES = 10
@@ -52,6 +55,9 @@ class ImageDrawingEnv(ParallelEnv):
     :param continuous_actions: mpe2's ``Box(0, 1, (5,))`` actions if true, else ``Discrete(5)``
     :param local_ratio: ``None`` for the seed's reward ``shared + local``; a float in ``[0, 1]``
         for ``(1 - local_ratio) * shared + local_ratio * local`` (mpe2's simple_spread knob)
+    :param credit: ``"team"`` (the seed): every agent gets the shared term; ``"difference"``: agent i
+        gets its difference reward of it, ``-|D_i|`` or ``D_i`` (the shared term is a sum over
+        agents), which sums to the same team objective with less noise per agent
     :param spread_penalty: weight of the spreading penalty against clustering (0: off, the seed)
     :param spread_radius: agents closer than this crowd each other (linear in the gap)
     :param n_neighbors: how many nearest other agents each agent observes (capped at ``n_agents - 1``)
@@ -84,6 +90,7 @@ class ImageDrawingEnv(ParallelEnv):
         max_cycles: int = 25,
         continuous_actions: bool = True,
         local_ratio: float | None = None,
+        credit: str = "team",
         spread_penalty: float = 0.0,
         spread_radius: float = 0.2,
         n_neighbors: int = 5,
@@ -108,6 +115,9 @@ class ImageDrawingEnv(ParallelEnv):
         self.max_cycles = int(max_cycles)
         self.continuous_actions = bool(continuous_actions)
         self.local_ratio = None if local_ratio is None else float(local_ratio)
+        if credit not in CREDITS:
+            raise ValueError(f"credit must be one of {CREDITS}, got {credit!r}.")
+        self.credit = credit
         self.spread_penalty = float(spread_penalty)
         self.spread_radius = float(spread_radius)
         self.coverage_radius = float(coverage_radius)
@@ -332,7 +342,10 @@ class ImageDrawingEnv(ParallelEnv):
         )
 
     def _rewards(self) -> np.ndarray:
-        shared = rewards.shared_reward(self.mode, self._signed_dist)
+        if self.credit == "difference":
+            shared = rewards.difference_rewards(self.mode, self._signed_dist)
+        else:
+            shared = rewards.shared_reward(self.mode, self._signed_dist)
         crowd = rewards.crowding(self._distances, self.spread_radius) if self.spread_penalty else None
         local = rewards.local_penalty(self._collisions.sum(axis=1), crowd, self.spread_penalty)
         return rewards.agent_rewards(shared, local, self.local_ratio)

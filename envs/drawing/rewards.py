@@ -26,6 +26,20 @@ def shared_reward(mode: str, signed_dist: np.ndarray) -> float:
     raise ValueError(f"mode must be one of {MODES}, got {mode!r}.")
 
 
+def difference_rewards(mode: str, signed_dist: np.ndarray) -> np.ndarray:
+    """Each agent's difference reward of the shared term, ``G - G_{-i}`` (G without agent i's term).
+
+    The shared term is a sum over agents, so this is agent i's own term: ``-|D_i|`` for tracing,
+    ``D_i`` for filling. Its gradient for agent i is the shared term's, without the other 19
+    agents' noise; the team sum of these is the shared term.
+    """
+    if mode == "trace":
+        return -np.abs(signed_dist).astype(np.float64)
+    if mode == "fill":
+        return np.asarray(signed_dist, dtype=np.float64)
+    raise ValueError(f"mode must be one of {MODES}, got {mode!r}.")
+
+
 def collision_matrix(distances: np.ndarray, radii: np.ndarray | float) -> np.ndarray:
     """Which pairs of distinct agents overlap: ``d_ij < r_i + r_j``, false on the diagonal."""
     if np.ndim(radii) == 0:
@@ -59,8 +73,8 @@ def local_penalty(collisions: np.ndarray, crowd: np.ndarray | None = None, sprea
     return local
 
 
-def agent_rewards(shared: float, local: np.ndarray, local_ratio: float | None = None) -> np.ndarray:
-    """Combine the shared and the local terms.
+def agent_rewards(shared: float | np.ndarray, local: np.ndarray, local_ratio: float | None = None) -> np.ndarray:
+    """Combine the shared (a scalar, or one difference reward per agent) and the local terms.
 
     :param local_ratio: ``None`` (the seed): ``shared + local``; a float in ``[0, 1]`` (mpe2's
         simple_spread convention): ``(1 - local_ratio) * shared + local_ratio * local``

@@ -119,8 +119,7 @@ def clip_grad_norm_per_member(parameters: Iterable[nn.Parameter], max_norm: floa
     :param max_norm: the largest gradient norm each member keeps
     """
     grads = [p.grad for p in parameters if p.grad is not None]
-    squared = th.stack([g.pow(2).flatten(1).sum(dim=1) for g in grads]).sum(dim=0)
-    norms = squared.sqrt()
+    norms = th.linalg.vector_norm(th.stack([th.linalg.vector_norm(g.flatten(1), dim=1) for g in grads]), dim=0)
     scale = (max_norm / (norms + 1e-6)).clamp(max=1.0)
     for g in grads:
         g.mul_(scale.view(-1, *([1] * (g.dim() - 1))))

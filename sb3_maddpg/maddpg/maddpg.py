@@ -15,7 +15,7 @@ from stable_baselines3.common.noise import ActionNoise, NormalActionNoise, Ornst
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import polyak_update, safe_mean
+from stable_baselines3.common.utils import safe_mean
 from torch import nn
 
 from sb3_maddpg.common.batched import clip_grad_norm_per_member
@@ -280,13 +280,13 @@ class MADDPG(OffPolicyAlgorithm):
             # averaged over the agent's K sub-policies
             outputs = policy.actor_outputs(self.actor, features, sub_policies)
             own_actions = policy.differentiable_actions(outputs, **gumbel)
-            self.critic.requires_grad_(False)
-            actor_q = policy.q_values(self.critic, context, actions, own_actions=own_actions)
-            self.critic.requires_grad_(True)
+            actor_q = policy.q_values(self.critic, context, actions, own_actions=own_actions)  # no critic grads
             actor_loss = policy.sub_policy_mean(-actor_q + self.actor_reg * policy.output_l2(outputs), sub_policies)
             self._gradient_step(self.actor, actor_loss)
 
-            polyak_update(self._online_params, self._target_params, self.tau)  # critics, actors (, inferred)
+            # Polyak: theta' <- tau * theta + (1 - tau) * theta', for critics, actors (and inferred policies) at once
+            with th.no_grad():
+                th._foreach_lerp_(self._target_params, self._online_params, self.tau)
             critic_losses.append(critic_loss.detach())
             actor_losses.append(actor_loss.detach())
             if self.infer_policies:

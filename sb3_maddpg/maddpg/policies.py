@@ -12,7 +12,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
 from sb3_maddpg.common import opponent_models
-from sb3_maddpg.common.batched import BatchedMLP, BranchedCritic
+from sb3_maddpg.common.batched import BatchedLinear, BatchedMLP, BranchedCritic
 from sb3_maddpg.common.ensembles import select_sub_policies, sub_policy_mean
 from sb3_maddpg.common.gumbel import MASKED_LOGIT, sample_categorical, sample_gumbel_softmax
 from sb3_maddpg.envs.joint_env import AgentSpec
@@ -26,6 +26,30 @@ def _split_net_arch(net_arch: list[int] | dict[str, list[int]] | None) -> tuple[
     if isinstance(net_arch, dict):
         return list(net_arch.get("pi", [64, 64])), list(net_arch.get("qf", [64, 64]))
     return list(net_arch), list(net_arch)
+
+
+def _first_layer(context: th.Tensor, critic_actions: th.Tensor, weight: th.Tensor, bias: th.Tensor) -> th.Tensor:
+    """A critic's first layer on ``[context, actions]`` without building that concatenation.
+
+    A centralised critic's context is every agent's observation, the same rows for all N
+    critics; concatenating it with the actions would copy it N times.
+    """
+    context_dim = context.shape[-1]
+    hidden = th.baddbmm(bias, context, weight[:, :context_dim])
+    return th.baddbmm(hidden, critic_actions, weight[:, context_dim:])
+
+
+def _rest_of_critic(critic: BatchedMLP, hidden: th.Tensor, detach: bool = False) -> th.Tensor:
+    """The critic's layers after the first, on the first layer's pre-activation; ``(N, B)``.
+
+    :param detach: use the weights without recording their gradients (the actor update's pass)
+    """
+    for module in list(critic)[1:]:
+        if isinstance(module, BatchedLinear) and detach:
+            hidden = th.baddbmm(module.bias.detach(), hidden, module.weight.detach())
+        else:
+            hidden = module(hidden)
+    return hidden.squeeze(-1)
 
 
 class MADDPGPolicy(BasePolicy):
@@ -175,6 +199,12 @@ class MADDPGPolicy(BasePolicy):
 
     def _build(self, lr_schedule: Schedule) -> None:
         pi_arch, qf_arch = _split_net_arch(self.net_arch)
+        # Where each critic's own agent's action enters its first layer (see _q_with_own_actions).
+        members = th.arange(self.n_agents)[:, None]
+        slots = members * self.act_dim if self.centralised_critic else th.zeros_like(members)
+        own_rows = self.critic_context_dim() + slots + th.arange(self.act_dim)
+        self.register_buffer("own_action_rows", own_rows, persistent=False)
+        self.register_buffer("member_index", members, persistent=False)
         self.actor = self._make_actor(pi_arch)
         self.actor_target = self._make_actor(pi_arch)
         self.actor_target.load_state_dict(self.actor.state_dict())
@@ -314,22 +344,58 @@ class MADDPGPolicy(BasePolicy):
         :param actions: the joint action ``(B, N, act_dim)`` all critics see, or ``(N, B, N, act_dim)``
             a joint action per critic (inferred policies: each critic's own models of the others)
         :param own_actions: ``(N, B, act_dim)``: when given, critic ``i`` sees ``own_actions[i]``
-            in agent ``i``'s slot instead (the actor update's ``a_i = mu_i(o_i)``)
+            in agent ``i``'s slot instead (the actor update's ``a_i = mu_i(o_i)``); the result is then
+            differentiable in ``own_actions`` only, and no critic weight receives a gradient
         """
+        if own_actions is not None:
+            if isinstance(critic, BatchedMLP) and not self.share_parameters and actions.dim() == 3:
+                return self._q_with_own_actions(critic, context, actions, own_actions)
+            critic.requires_grad_(False)
+            try:
+                return self._q_generic(critic, context, actions, own_actions)
+            finally:
+                critic.requires_grad_(True)
+        return self._q_generic(critic, context, actions, None)
+
+    def _critic_actions(self, actions: th.Tensor, own_actions: th.Tensor | None) -> th.Tensor:
+        """The action part of each critic's input, ``(N, B, critic_action_dim)``."""
         if not self.centralised_critic:
-            critic_actions = actions.transpose(0, 1) if own_actions is None else own_actions
-        elif actions.dim() == 4:
-            critic_actions = actions.flatten(2)
-        elif own_actions is None:
-            critic_actions = actions.flatten(1).unsqueeze(0).expand(self.n_agents, -1, -1)
-        else:
-            own_slot = th.eye(self.n_agents, dtype=th.bool, device=actions.device).view(self.n_agents, 1, -1, 1)
-            joint = th.where(own_slot, own_actions.transpose(0, 1).unsqueeze(0), actions.unsqueeze(0))
-            critic_actions = joint.flatten(2)
+            return actions.transpose(0, 1) if own_actions is None else own_actions
+        if actions.dim() == 4:
+            return actions.flatten(2)
+        if own_actions is None:
+            return actions.flatten(1).unsqueeze(0).expand(self.n_agents, -1, -1)
+        own_slot = th.eye(self.n_agents, dtype=th.bool, device=actions.device).view(self.n_agents, 1, -1, 1)
+        return th.where(own_slot, own_actions.transpose(0, 1).unsqueeze(0), actions.unsqueeze(0)).flatten(2)
+
+    def _q_generic(
+        self, critic: nn.Module, context: th.Tensor, actions: th.Tensor, own_actions: th.Tensor | None
+    ) -> th.Tensor:
+        critic_actions = self._critic_actions(actions, own_actions)
+        if isinstance(critic, BatchedMLP) and not self.share_parameters:
+            hidden = _first_layer(context, critic_actions, critic[0].weight, critic[0].bias)
+            return _rest_of_critic(critic, hidden)
         inputs = th.cat([context, critic_actions], dim=-1)
         if self.share_parameters:  # the shared critic reads every agent's rows (with its id in the context)
             return critic(inputs.flatten(0, 1).unsqueeze(0)).view(self.n_agents, -1)
         return critic(inputs).squeeze(-1)
+
+    def _q_with_own_actions(
+        self, critic: BatchedMLP, context: th.Tensor, actions: th.Tensor, own_actions: th.Tensor
+    ) -> th.Tensor:
+        """The actor update's Q-values with the critic's first layer split in two.
+
+        Its pre-activation at the buffer's joint action needs no gradient; the own slot's change,
+        ``(mu_i(o_i) - a_i) W_i,own``, carries it. The backward pass then reads only the own slot's
+        rows of the first layer instead of the whole centralised input, and skips every critic
+        weight gradient: the part of the update that grows with N.
+        """
+        weight = critic[0].weight.detach()
+        with th.no_grad():
+            hidden = _first_layer(context, self._critic_actions(actions, None), weight, critic[0].bias)
+        own_weight = weight[self.member_index, self.own_action_rows]  # (N, act_dim, H)
+        hidden = hidden + th.bmm(own_actions - actions.transpose(0, 1), own_weight)
+        return _rest_of_critic(critic, hidden, detach=True)
 
     # -- inferred policies of the other agents ------------------------------------------------
     def inferred_outputs(self, inferred: nn.Module, features: th.Tensor) -> th.Tensor:

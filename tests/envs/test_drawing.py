@@ -121,6 +121,8 @@ def test_bad_arguments_are_explained() -> None:
         image_drawing_v0.parallel_env(n_agents=0)
     with pytest.raises(ValueError, match="local_ratio"):
         image_drawing_v0.parallel_env(local_ratio=1.5)
+    with pytest.raises(ValueError, match="credit must be one of"):
+        image_drawing_v0.parallel_env(credit="shared")
     with pytest.raises(ValueError, match="render_mode"):
         image_drawing_v0.parallel_env(render_mode="human")
 
@@ -202,6 +204,10 @@ def test_rewards_by_hand() -> None:
     np.testing.assert_allclose(rewards.agent_rewards(-0.75, local, local_ratio=0.5), [-0.875, -0.875, -0.375])
     np.testing.assert_allclose(rewards.crowding(dist, 0.1), [0.7, 0.7, 0.0])
     np.testing.assert_allclose(rewards.local_penalty(t, rewards.crowding(dist, 0.1), 2.0), [-2.4, -2.4, 0.0])
+    # Difference rewards of the separable shared term: each agent's own term, summing to the shared term.
+    np.testing.assert_allclose(rewards.difference_rewards("trace", d), [-0.5, 0.0, -0.25])
+    np.testing.assert_allclose(rewards.difference_rewards("fill", d), d)
+    assert rewards.difference_rewards("trace", d).sum() == rewards.shared_reward("trace", d)
 
 
 def test_metrics_by_hand() -> None:
@@ -228,6 +234,14 @@ def test_env_rewards_and_metrics_on_a_square(mode: str) -> None:
     np.testing.assert_allclose(obs["agent_0"][4], 0.49, atol=1e-6)
     shared = -np.abs(d).sum() if mode == "trace" else d.sum()
     np.testing.assert_allclose([rew[a] for a in env.possible_agents], shared - np.array([0, 1, 1]), atol=1e-6)
+    difference = image_drawing_v0.parallel_env(
+        n_agents=3, mode=mode, images=_square_image(), upscale=1, credit="difference"
+    )
+    difference.reset(seed=0)
+    difference.world.pos = env.world.pos.copy()
+    _, own, *_ = difference.step(_zero_actions(difference))
+    expected = (-np.abs(d) if mode == "trace" else d) - np.array([0, 1, 1])
+    np.testing.assert_allclose([own[a] for a in env.possible_agents], expected, atol=1e-6)
     metrics = infos["agent_0"]["metrics"]
     assert metrics["collisions"] == 1.0
     if mode == "trace":
