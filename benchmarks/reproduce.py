@@ -1,6 +1,7 @@
 """Reproduce the MADDPG paper's comparisons: one command per experiment.
 
     python benchmarks/reproduce.py speaker_listener --seeds 0 1 2 --timesteps 300000
+    python benchmarks/reproduce.py speaker_listener --preset paper --seeds 0 --timesteps 625000
     python benchmarks/reproduce.py --list
 
 Each run trains MADDPG and IDDPG with the same seeds, budget and hyperparameters, evaluates
@@ -34,7 +35,7 @@ import sb3_maddpg  # noqa: F401
 from sb3_maddpg import IDDPG, MADDPG
 from sb3_maddpg.common.callbacks import MetricsEvalCallback
 from sb3_maddpg.common.evaluation import RandomPolicy, evaluate_agents
-from sb3_maddpg.zoo.presets import FAST_HYPERPARAMS
+from sb3_maddpg.zoo.presets import FAST_HYPERPARAMS, PAPER_HYPERPARAMS
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
@@ -87,6 +88,13 @@ EXPERIMENTS = {
         curve_episodes=5,
     ),
 }
+
+
+def paper_hyperparams(experiment: Experiment) -> dict[str, Any]:
+    """The paper's schedule (an update every 100 steps, batch 1024, lr 1e-2) with the experiment's
+    own settings that the fast preset does not fix (the Gumbel estimator, say)."""
+    own = {k: v for k, v in experiment.hyperparams.items() if k not in FAST}
+    return {**PAPER_HYPERPARAMS, **own}
 
 
 def run(name: str, experiment: Experiment, seeds: list[int], timesteps: int, eval_every: int, out: pathlib.Path):
@@ -158,6 +166,9 @@ def main() -> None:
     parser.add_argument("--eval-every", type=int, default=10_000)
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/reproduce"))
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument(
+        "--preset", choices=["fast", "paper"], default="fast", help="fast: an update every 4 steps; paper: every 100"
+    )
     args = parser.parse_args()
     if args.list or args.experiment is None:
         for name, experiment in EXPERIMENTS.items():
@@ -165,14 +176,11 @@ def main() -> None:
         return
     th.set_num_threads(args.threads)
     experiment = EXPERIMENTS[args.experiment]
-    run(
-        args.experiment,
-        experiment,
-        args.seeds,
-        args.timesteps or experiment.timesteps,
-        args.eval_every,
-        args.out / args.experiment,
-    )
+    name = args.experiment
+    if args.preset == "paper":
+        experiment = Experiment(**{**vars(experiment), "hyperparams": paper_hyperparams(experiment)})
+        name += "_paper"
+    run(name, experiment, args.seeds, args.timesteps or experiment.timesteps, args.eval_every, args.out / name)
 
 
 if __name__ == "__main__":

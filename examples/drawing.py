@@ -10,8 +10,15 @@ batch 256, lr 1e-3). ``--paper`` uses the MADDPG paper's (an update every 100 st
 1024, lr 1e-2): with 20 agents sharing one summed reward it did worse than random in our
 runs, and so did one update per episode at lr 1e-3 (see docs/results.rst).
 
-    python examples/drawing.py --episodes 1000           # 20 agents, both tasks
+    python examples/drawing.py --episodes 1000           # 20 agents, both tasks, the seed's reward
+    python examples/drawing.py --episodes 1000 --credit difference --share-parameters  # what learns at 20
     python examples/drawing.py --episodes 500 --agents 5 # a quick look
+
+With 20 agents every agent's reward carries the other 19 agents' distances (the seed's
+summed shared term). ``--credit difference`` gives each agent its difference reward instead,
+its own ``-|D_i|`` (tracing) or ``D_i`` (filling): the same team objective, since the shared
+term is a sum over agents. ``--share-parameters`` trains one actor and one critic for all the
+(identical) agents.
 """
 
 from __future__ import annotations

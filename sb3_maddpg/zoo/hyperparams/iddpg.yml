@@ -71,12 +71,18 @@ sb3_maddpg/SimpleTag-v0:
 sb3_maddpg/SimpleCrypto-v0:
   <<: *mpe
 
-# Collaborative drawing: the seed trained about 10,000 episodes of 25 steps. The critics see
-# the env's global state (critic_input "auto").
+# Collaborative drawing with the seed's 20 agents, the settings of `examples/drawing.py --credit
+# difference` (docs/results.rst: 1,000 episodes beat random agents on every task metric). Each agent
+# is credited with its difference reward, its own -|D_i| (tracing) or D_i (filling), which sums to
+# the seed's shared term; with the shared term itself 1,000 episodes did not beat random agents.
+# MADDPG's critics see the env's global state (critic_input "auto").
 sb3_maddpg/ImageTracing-v0: &drawing
   <<: *mpe
-  n_timesteps: !!float 2.5e5
-  policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU)"
+  n_timesteps: !!float 2.5e4
+  learning_starts: 2500
+  env_kwargs:
+    n_agents: 20
+    credit: difference
 
 sb3_maddpg/ImageFilling-v0:
   <<: *drawing
