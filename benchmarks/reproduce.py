@@ -91,9 +91,9 @@ EXPERIMENTS = {
 
 
 def paper_hyperparams(experiment: Experiment) -> dict[str, Any]:
-    """The paper's schedule (an update every 100 steps, batch 1024, lr 1e-2) with the experiment's
-    own settings that the fast preset does not fix (the Gumbel estimator, say)."""
-    own = {k: v for k, v in experiment.hyperparams.items() if k not in FAST}
+    """The paper's settings (an update every 100 steps, batch 1024, lr 1e-2, soft Gumbel-softmax at
+    temperature 1) with the experiment's settings that neither preset fixes."""
+    own = {k: v for k, v in experiment.hyperparams.items() if k not in FAST and k not in PAPER_HYPERPARAMS}
     return {**PAPER_HYPERPARAMS, **own}
 
 

@@ -139,9 +139,8 @@ class SectorSensors:
             distances ``(n_rovers, n_pois)`` (the rewards need them too)
         """
         n_rovers, n_sectors = self.n_rovers, self.n_sectors
-        objects = np.concatenate((rover_positions, poi_positions), axis=0)
-        dx = objects[:, 0] - rover_positions[:, 0, None]
-        dy = objects[:, 1] - rover_positions[:, 1, None]
+        offsets = np.concatenate((rover_positions, poi_positions), axis=0) - rover_positions[:, None, :]
+        dx, dy = offsets[..., 0], offsets[..., 1]
         distances = np.hypot(dx, dy)
         masked = distances + self._self_mask
         visible = masked <= self.observation_radius
@@ -149,16 +148,13 @@ class SectorSensors:
         falloff = falloff * falloff if self.distance_power == 2.0 else falloff**self.distance_power
         contributions = self._weights / falloff
         bins = self._bin_base + sector_indices(dx, dy, n_sectors)
-        readings = self._combine(bins, contributions, masked, visible)
+        observations = np.empty((n_rovers, self.obs_dim), dtype=np.float32)
+        observations[:, : 2 * n_sectors] = self._combine(bins, contributions, masked, visible)
         # The walls [W - x, H - y, x, y] are the last four columns, cut at the radius in place.
-        observations = np.concatenate(
-            (readings, self._world_size - rover_positions, rover_positions),
-            axis=1,
-            dtype=np.float32,
-            casting="same_kind",
-        )
         walls = observations[:, 2 * n_sectors :]
-        walls[walls > self.observation_radius] = -1.0
+        walls[:, :2] = self._world_size - rover_positions
+        walls[:, 2:] = rover_positions
+        np.putmask(walls, walls > self.observation_radius, -1.0)
         return observations, distances[:, n_rovers:]
 
     def _combine(self, bins: np.ndarray, contributions: np.ndarray, distances: np.ndarray, visible: np.ndarray):
