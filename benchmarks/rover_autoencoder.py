@@ -27,7 +27,6 @@ restores the seed's networks and hyperparameters.
 from __future__ import annotations
 
 import argparse
-import csv
 import pathlib
 import time
 from typing import Any
@@ -36,6 +35,7 @@ import gymnasium as gym
 import matplotlib
 import numpy as np
 import torch as th
+from reproduce import write_csv  # the sibling script: benchmarks/ is on sys.path when run
 from torch import nn
 
 import sb3_maddpg  # noqa: F401
@@ -151,14 +151,6 @@ def main() -> None:
     print("random: " + ", ".join(f"{m}={random[m]:.3f}" for m in METRICS))
     plot(curves, random, args.out / "pois_observed.png")
     print(f"Wrote {args.out}/autoencoders.csv, final.csv, curves.csv, pois_observed.png")
-
-
-def write_csv(path: pathlib.Path, rows: list[dict[str, Any]]) -> None:
-    keys = list(dict.fromkeys(k for row in rows for k in row))
-    with path.open("w", newline="") as f:
-        writer = csv.DictWriter(f, keys)
-        writer.writeheader()
-        writer.writerows(rows)
 
 
 def plot(curves: list[dict[str, Any]], random: dict[str, float], path: pathlib.Path) -> None:

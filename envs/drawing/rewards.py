@@ -18,12 +18,8 @@ MODES = ("trace", "fill")
 
 
 def shared_reward(mode: str, signed_dist: np.ndarray) -> float:
-    """The team term: ``-sum |D|`` for tracing, ``sum D`` for filling."""
-    if mode == "trace":
-        return -float(np.abs(signed_dist).sum())
-    if mode == "fill":
-        return float(signed_dist.sum())
-    raise ValueError(f"mode must be one of {MODES}, got {mode!r}.")
+    """The team term: ``-sum |D|`` for tracing, ``sum D`` for filling (the sum of the agents' own terms)."""
+    return float(difference_rewards(mode, signed_dist).sum())
 
 
 def difference_rewards(mode: str, signed_dist: np.ndarray) -> np.ndarray:

@@ -348,7 +348,7 @@ class MADDPGPolicy(BasePolicy):
             differentiable in ``own_actions`` only, and no critic weight receives a gradient
         """
         if own_actions is not None:
-            if isinstance(critic, BatchedMLP) and not self.share_parameters and actions.dim() == 3:
+            if self._layered_per_agent(critic) and actions.dim() == 3:
                 return self._q_with_own_actions(critic, context, actions, own_actions)
             critic.requires_grad_(False)
             try:
@@ -356,6 +356,10 @@ class MADDPGPolicy(BasePolicy):
             finally:
                 critic.requires_grad_(True)
         return self._q_generic(critic, context, actions, None)
+
+    def _layered_per_agent(self, critic: nn.Module) -> bool:
+        """Whether ``critic`` is a plain MLP per agent, whose first layer can be split (see :func:`_first_layer`)."""
+        return isinstance(critic, BatchedMLP) and not self.share_parameters
 
     def _critic_actions(self, actions: th.Tensor, own_actions: th.Tensor | None) -> th.Tensor:
         """The action part of each critic's input, ``(N, B, critic_action_dim)``."""
@@ -372,7 +376,7 @@ class MADDPGPolicy(BasePolicy):
         self, critic: nn.Module, context: th.Tensor, actions: th.Tensor, own_actions: th.Tensor | None
     ) -> th.Tensor:
         critic_actions = self._critic_actions(actions, own_actions)
-        if isinstance(critic, BatchedMLP) and not self.share_parameters:
+        if self._layered_per_agent(critic):
             hidden = _first_layer(context, critic_actions, critic[0].weight, critic[0].bias)
             return _rest_of_critic(critic, hidden)
         inputs = th.cat([context, critic_actions], dim=-1)
