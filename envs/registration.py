@@ -39,6 +39,12 @@ ENV_TABLE: dict[str, tuple[str, dict[str, Any]]] = {
     "RoverDomain-v0": (f"{_ENVS}.rover.rover_domain_v0:parallel_env", {}),
 }
 
+#: env name -> (batched-env factory, default keyword arguments): the envs that can step ``n_envs`` worlds in
+#: the same numpy calls. ``sb3_maddpg.make_vec_env`` uses these, SB3's ``make_vec_env`` for the others.
+BATCHED_ENV_TABLE: dict[str, tuple[str, dict[str, Any]]] = {
+    "RoverDomain-v0": (f"{_ENVS}.rover.rover_domain_v0:batched_env", {}),
+}
+
 
 def env_ids() -> list[str]:
     """All registered ids, ``sb3_maddpg/<Name>-v0``."""

@@ -16,9 +16,10 @@ _LAZY = {
     "MADDPG": "sb3_maddpg.maddpg",
     "IDDPG": "sb3_maddpg.iddpg",
     "MultiAgentReplayBuffer": "sb3_maddpg.common.buffers",
+    "make_vec_env": "sb3_maddpg.common.vec_env",
 }
 
-__all__ = ["IDDPG", "MADDPG", "MultiAgentReplayBuffer", "__version__"]
+__all__ = ["IDDPG", "MADDPG", "MultiAgentReplayBuffer", "__version__", "make_vec_env"]
 
 
 def __getattr__(name: str) -> Any:

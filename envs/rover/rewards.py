@@ -136,17 +136,17 @@ def counterfactual_distances(
 def rewards_from_totals(totals: np.ndarray, reward_type: str, n_rovers: int, coupling: int) -> np.ndarray:
     """Per-rover rewards from the G of each variant of :func:`counterfactual_distances`.
 
-    :param totals: ``(n_variants,)`` the G of each team variant (``[G]`` alone suffices for ``"global"``;
-        removals for ``"difference"``; removals and additions for ``"dpp"``)
+    :param totals: ``(..., n_variants)`` the G of each team variant (``[G]`` alone suffices for ``"global"``;
+        removals for ``"difference"``; removals and additions for ``"dpp"``); leading dimensions index worlds
     :param reward_type: ``"global"``, ``"difference"`` or ``"dpp"`` (``"local"`` needs no counterfactuals)
     :param n_rovers: number of rovers
     :param coupling: the coupling
-    :return: ``(n_rovers,)`` rewards
+    :return: ``(..., n_rovers)`` rewards
     """
-    team_g = totals[0]
+    team_g = totals[..., :1]
     if reward_type == "global":
-        return np.repeat(totals[:1], n_rovers)
-    difference = team_g - totals[1 : 1 + n_rovers]
+        return np.repeat(team_g, n_rovers, axis=-1)
+    difference = team_g - totals[..., 1 : 1 + n_rovers]
     if reward_type == "difference":
         return difference
     if reward_type != "dpp":
@@ -154,10 +154,12 @@ def rewards_from_totals(totals: np.ndarray, reward_type: str, n_rovers: int, cou
     if coupling < 2:
         return difference
     copies = np.arange(1, coupling)[:, None]
-    dpp = (totals[1 + n_rovers :].reshape(coupling - 1, n_rovers) - team_g) / copies
-    better = dpp > difference
-    first_better = np.argmax(better, axis=0)
-    return np.where(better.any(axis=0), dpp[first_better, np.arange(n_rovers)], difference)
+    lead = totals.shape[:-1]
+    dpp = (totals[..., 1 + n_rovers :].reshape(*lead, coupling - 1, n_rovers) - team_g[..., None]) / copies
+    better = dpp > difference[..., None, :]
+    first_better = np.argmax(better, axis=-2)[..., None, :]
+    chosen = np.take_along_axis(dpp, first_better, axis=-2)[..., 0, :]
+    return np.where(better.any(axis=-2), chosen, difference)
 
 
 def trajectory_rewards(

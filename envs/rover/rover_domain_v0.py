@@ -21,7 +21,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec
 
-from sb3_maddpg.envs.rover import rewards, sensors
+from sb3_maddpg.envs.rover import rewards, sensors, world
 
 REWARD_TIMINGS = ("step", "final")
 ROVER_SPAWNS = ("centre", "uniform")
@@ -146,8 +146,6 @@ class RoverDomainEnv(ParallelEnv):
 
         self.possible_agents = [f"rover_{i}" for i in range(self.n_rovers)]
         self.agents: list[str] = []
-        self._counterfactual_removals = reward in ("difference", "dpp")
-        self._counterfactual_additions = reward == "dpp"
         # One space object per agent (each seeds and samples on its own), the same one on every call.
         self.observation_spaces = {agent: self._build_observation_space() for agent in self.possible_agents}
         self.action_spaces = {
@@ -169,7 +167,17 @@ class RoverDomainEnv(ParallelEnv):
         self._rover_positions = np.zeros((self.n_rovers, 2))
         self._poi_positions = np.zeros((self.n_pois, 2))
         self._steps = 0
-        self._clear_scores()
+        self._scores = world.EpisodeScores(
+            self.n_rovers,
+            self.poi_values,
+            self.coupling,
+            self.activation_distance,
+            self.capture,
+            self.min_distance,
+            self.reward,
+            self.reward_timing,
+        )
+        self._team_g = 0.0
 
     # -- spaces -----------------------------------------------------------------------------
     def observation_space(self, agent: str) -> spaces.Box:
@@ -279,16 +287,8 @@ class RoverDomainEnv(ParallelEnv):
         return observations, infos
 
     def _clear_scores(self) -> None:
-        n_variants = 1
-        if self._counterfactual_removals:
-            n_variants += self.n_rovers
-        if self._counterfactual_additions:
-            n_variants += self.n_rovers * (self.coupling - 1)
-        # Best value so far of each POI, for the real team (row 0) and each counterfactual team.
-        self._best_team = np.zeros((n_variants, self.n_pois))
-        self._best_local = np.zeros((self.n_rovers, self.n_pois))
+        self._scores.reset()
         self._team_g = 0.0
-        self._episode_rewards: np.ndarray | float = 0.0 if self.reward == "global" else np.zeros(self.n_rovers)
 
     def step(self, actions: dict[str, Any]):
         if not self.agents:
@@ -325,46 +325,16 @@ class RoverDomainEnv(ParallelEnv):
         return stacked
 
     def _move(self, actions: np.ndarray) -> None:
-        # np.minimum/np.maximum: np.clip's Python wrapper costs several times more on tiny arrays.
-        displacement = np.maximum(np.minimum(actions, 1.0), -1.0)
-        if self.max_step != 1.0:
-            displacement = displacement * self.max_step
-        self._rover_positions = np.minimum(np.maximum(self._rover_positions + displacement, 0.0), self._world_size)
+        self._rover_positions = world.move_rovers(self._rover_positions, actions, self.max_step, self._world_size)
 
     def _score(self, distances: np.ndarray) -> np.ndarray | float:
         """Update the best POI values with this step's rover-to-POI distances; return this step's rewards.
 
         The global reward returns one float (the same for every rover), the others one value per rover.
         """
-        if self._counterfactual_removals:
-            teams = rewards.counterfactual_distances(
-                distances, self.coupling, removals=True, additions=self._counterfactual_additions
-            )
-        else:
-            teams = distances[None]
-        values = rewards.poi_step_values(
-            teams, self.poi_values, self.coupling, self.activation_distance, self.capture, self.min_distance
-        )
-        np.maximum(self._best_team, values, out=self._best_team)
-        self._team_g = float(self._best_team[0].sum())
-        if self.reward == "global":
-            episode_rewards = self._team_g
-        elif self.reward == "local":
-            local = rewards.local_step_values(
-                distances, self.poi_values, self.activation_distance, self.capture, self.min_distance
-            )
-            np.maximum(self._best_local, local, out=self._best_local)
-            episode_rewards = self._best_local.sum(axis=1)
-        else:
-            totals = self._best_team.sum(axis=1)
-            episode_rewards = rewards.rewards_from_totals(totals, self.reward, self.n_rovers, self.coupling)
-        if self.reward_timing == "final":
-            if self._steps >= self.max_cycles:
-                return episode_rewards
-            return 0.0 if self.reward == "global" else np.zeros(self.n_rovers)
-        step_rewards = episode_rewards - self._episode_rewards
-        self._episode_rewards = episode_rewards
-        return step_rewards
+        step_rewards = self._scores.update(distances, self._steps >= self.max_cycles)
+        self._team_g = float(self._scores.team_g)
+        return float(step_rewards) if self.reward == "global" else step_rewards
 
     def _observe(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
         observations, poi_distances = self._sensors.observe(self._rover_positions, self._poi_positions)
@@ -373,7 +343,7 @@ class RoverDomainEnv(ParallelEnv):
 
     def _metrics(self) -> dict[str, float]:
         # The best values are >= 0, and > 0 exactly for the POIs observed so far.
-        return {"pois_observed": float(np.count_nonzero(self._best_team[0])), "global_reward": self._team_g}
+        return {"pois_observed": float(np.count_nonzero(self._scores.best_team[0])), "global_reward": self._team_g}
 
     def state(self) -> np.ndarray:
         """The global state: see :meth:`_build_state_space` for its layout."""
@@ -382,7 +352,7 @@ class RoverDomainEnv(ParallelEnv):
                 self._rover_positions.ravel(),
                 self._poi_positions.ravel(),
                 self.poi_values,
-                self._best_team[0] > 0.0,
+                self._scores.best_team[0] > 0.0,
             )
         ).astype(np.float32)
 
@@ -394,7 +364,7 @@ class RoverDomainEnv(ParallelEnv):
         return draw_world(
             self._rover_positions,
             self._poi_positions,
-            self._best_team[0] > 0.0,
+            self._scores.best_team[0] > 0.0,
             self.width,
             self.height,
             self.activation_distance,
@@ -417,6 +387,14 @@ def parallel_env(**kwargs: Any) -> RoverDomainEnv:
 
 #: The env class itself, as in the package's other families.
 raw_env = RoverDomainEnv
+
+
+def batched_env(n_envs: int = 8, **kwargs: Any):
+    """``n_envs`` worlds stepped in the same numpy calls (see :class:`~sb3_maddpg.envs.rover.batch.RoverDomainBatch`);
+    SB3 steps it through :class:`sb3_maddpg.common.vec_env.BatchedVecEnv`."""
+    from sb3_maddpg.envs.rover.batch import RoverDomainBatch
+
+    return RoverDomainBatch(n_envs, **kwargs)
 
 
 def env(**kwargs: Any):

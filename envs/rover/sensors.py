@@ -18,6 +18,8 @@ of the objects within the observation radius (``d <= observation_radius``) by on
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 SENSOR_MODELS = ("summed", "density", "closest")
@@ -129,17 +131,20 @@ class SectorSensors:
         self._bin_base = (np.arange(n_rovers)[:, None] * 2 + channels) * n_sectors
         self._n_bins = n_rovers * 2 * n_sectors
         self._world_size = np.array([self.width, self.height])
+        self._offsets_cache: dict[tuple[int, ...], np.ndarray] = {}
 
     def observe(self, rover_positions: np.ndarray, poi_positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Observe from the given positions.
+        """Observe from the given positions, in one world or in a batch of worlds at once.
 
-        :param rover_positions: ``(n_rovers, 2)``
-        :param poi_positions: ``(n_pois, 2)``
-        :return: the observations ``(n_rovers, 2 * n_sectors + 4)`` float32, and the rover-to-POI
-            distances ``(n_rovers, n_pois)`` (the rewards need them too)
+        :param rover_positions: ``(..., n_rovers, 2)``; leading dimensions index the worlds
+        :param poi_positions: ``(..., n_pois, 2)``, the same leading dimensions
+        :return: the observations ``(..., n_rovers, 2 * n_sectors + 4)`` float32, and the rover-to-POI
+            distances ``(..., n_rovers, n_pois)`` (the rewards need them too)
         """
         n_rovers, n_sectors = self.n_rovers, self.n_sectors
-        offsets = np.concatenate((rover_positions, poi_positions), axis=0) - rover_positions[:, None, :]
+        lead = rover_positions.shape[:-2]
+        objects = np.concatenate((rover_positions, poi_positions), axis=-2)
+        offsets = objects[..., None, :, :] - rover_positions[..., :, None, :]
         dx, dy = offsets[..., 0], offsets[..., 1]
         distances = np.hypot(dx, dy)
         masked = distances + self._self_mask
@@ -148,17 +153,35 @@ class SectorSensors:
         falloff = falloff * falloff if self.distance_power == 2.0 else falloff**self.distance_power
         contributions = self._weights / falloff
         bins = self._bin_base + sector_indices(dx, dy, n_sectors)
-        observations = np.empty((n_rovers, self.obs_dim), dtype=np.float32)
-        observations[:, : 2 * n_sectors] = self._combine(bins, contributions, masked, visible)
+        if lead:
+            # Each world gets its own block of bins, so one bincount serves the whole batch.
+            bins += self._world_bin_offsets(lead)
+        observations = np.empty((*lead, n_rovers, self.obs_dim), dtype=np.float32)
+        observations[..., : 2 * n_sectors] = self._combine(bins, contributions, masked, visible, lead)
         # The walls [W - x, H - y, x, y] are the last four columns, cut at the radius in place.
-        walls = observations[:, 2 * n_sectors :]
-        walls[:, :2] = self._world_size - rover_positions
-        walls[:, 2:] = rover_positions
+        walls = observations[..., 2 * n_sectors :]
+        walls[..., :2] = self._world_size - rover_positions
+        walls[..., 2:] = rover_positions
         np.putmask(walls, walls > self.observation_radius, -1.0)
-        return observations, distances[:, n_rovers:]
+        return observations, distances[..., n_rovers:]
 
-    def _combine(self, bins: np.ndarray, contributions: np.ndarray, distances: np.ndarray, visible: np.ndarray):
-        n_bins = self._n_bins
+    def _world_bin_offsets(self, lead: tuple[int, ...]) -> np.ndarray:
+        cached = self._offsets_cache.get(lead)
+        if cached is None:
+            n_worlds = math.prod(lead)
+            cached = (np.arange(n_worlds) * self._n_bins).reshape(*lead, 1, 1)
+            self._offsets_cache[lead] = cached
+        return cached
+
+    def _combine(
+        self,
+        bins: np.ndarray,
+        contributions: np.ndarray,
+        distances: np.ndarray,
+        visible: np.ndarray,
+        lead: tuple[int, ...] = (),
+    ) -> np.ndarray:
+        n_bins = self._n_bins * math.prod(lead) if lead else self._n_bins
         if self.sensor_model == "summed":
             readings = np.bincount(bins.ravel(), (contributions * visible).ravel(), minlength=n_bins)
         elif self.sensor_model == "density":
@@ -175,7 +198,7 @@ class SectorSensors:
             first[1:] = sorted_bins[1:] != sorted_bins[:-1]
             readings = np.zeros(n_bins)
             readings[sorted_bins[first]] = contributions.ravel()[seen][order][first]
-        return readings.reshape(self.n_rovers, 2 * self.n_sectors)
+        return readings.reshape(*lead, self.n_rovers, 2 * self.n_sectors)
 
 
 def rover_observations(

@@ -1,0 +1,83 @@
+"""BatchedVecEnv: a batched env gives SB3 what JointEnv behind Monitor and DummyVecEnv gives."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch as th
+from conftest import SPREAD
+from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+from sb3_maddpg import IDDPG, MADDPG, make_vec_env
+from sb3_maddpg.common.vec_env import BatchedVecEnv
+from sb3_maddpg.envs.rover.rover_domain_v0 import batched_env
+
+ROVER = "sb3_maddpg/RoverDomain-v0"
+SMALL = dict(learning_starts=100, batch_size=32, buffer_size=5000, policy_kwargs=dict(net_arch=[32, 32]))
+
+
+@pytest.mark.parametrize("team_reward", ["mean", "sum"])
+@pytest.mark.parametrize("reward", ["global", "difference"])
+def test_steps_like_dummy_vec_env(team_reward, reward):
+    kwargs = {"reward": reward, "max_cycles": 20}
+    batched = make_vec_env(ROVER, n_envs=3, seed=5, env_kwargs=kwargs, team_reward=team_reward)
+    dummy = sb3_make_vec_env(ROVER, n_envs=3, seed=5, env_kwargs={**kwargs, "team_reward": team_reward})
+    assert isinstance(batched, BatchedVecEnv) and isinstance(dummy, DummyVecEnv)
+    assert batched.observation_space == dummy.observation_space and batched.action_space == dummy.action_space
+    np.testing.assert_array_equal(batched.reset(), dummy.reset())
+    assert batched.reset_infos[0].keys() == dummy.reset_infos[0].keys()
+    rng = np.random.default_rng(0)
+    for _ in range(45):
+        actions = rng.uniform(-1, 1, (3, *batched.action_space.shape)).astype(np.float32)
+        obs, team, dones, infos = batched.step(actions)
+        obs_d, team_d, dones_d, infos_d = dummy.step(actions)
+        np.testing.assert_array_equal(obs, obs_d)
+        np.testing.assert_allclose(team, team_d, rtol=1e-6, atol=1e-7)
+        np.testing.assert_array_equal(dones, dones_d)
+        for info, info_d in zip(infos, infos_d, strict=True):
+            assert info.keys() == info_d.keys()
+            for key, expected in info_d.items():
+                if key == "episode":
+                    assert info[key]["l"] == expected["l"]
+                    assert info[key]["r"] == pytest.approx(expected["r"], abs=1e-5)
+                elif key == "metrics":
+                    assert info[key] == expected
+                else:
+                    np.testing.assert_allclose(np.asarray(info[key], float), np.asarray(expected, float), atol=1e-6)
+    assert dones.sum() == 0 and batched.get_attr("agent_spec")[0] == dummy.get_attr("agent_spec")[0]
+
+
+def test_maddpg_and_iddpg_train_save_and_evaluate(tmp_path):
+    venv = VecNormalize(make_vec_env(ROVER, n_envs=4, seed=0))
+    for algo in (MADDPG, IDDPG):
+        model = algo("MlpPolicy", venv, seed=0, **SMALL).learn(600)
+        assert model.replay_buffer.n_envs == 4 and model.replay_buffer.agent_rewards.shape[1:] == (4, 4)
+        model.save(tmp_path / "model")
+        loaded = algo.load(tmp_path / "model", env=venv)
+        obs = venv.reset()
+        np.testing.assert_array_equal(
+            model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0]
+        )
+        mean, _ = evaluate_policy(model, venv, n_eval_episodes=4, warn=False)
+        assert np.isfinite(mean)
+
+
+def test_same_seed_same_model():
+    def train() -> list[th.Tensor]:
+        model = MADDPG("MlpPolicy", make_vec_env(ROVER, n_envs=2, seed=1), seed=3, **SMALL).learn(400)
+        return [p.detach().clone() for p in model.policy.parameters()]
+
+    for first, second in zip(train(), train(), strict=True):
+        assert th.equal(first, second)
+
+
+def test_other_envs_fall_back_to_sb3_make_vec_env():
+    venv = make_vec_env(SPREAD, n_envs=2, seed=0)
+    assert isinstance(venv, DummyVecEnv) and venv.num_envs == 2
+
+
+def test_bad_team_reward_is_explained():
+    with pytest.raises(ValueError, match="team_reward must be one of"):
+        BatchedVecEnv(batched_env(2), team_reward="max")
