@@ -11,7 +11,10 @@ deterministic policies, the same start states for every policy), and writes unde
 
 - ``final.csv``: one row per (algorithm, seed) with every final metric and the CPU seconds;
 - ``curves.csv``: the learning curves (algorithm, seed, timesteps, metrics);
-- ``<metric>.png``: each curve's mean over seeds with a min-max band, and the random policy.
+- ``<metric>.png``: each curve's mean over seeds with a min-max band, and the random policy;
+- ``crossplay.csv`` (competitive tasks): for each seed, every pairing of one algorithm's
+  ``crossplay_team`` (the adversaries, or predators) with the other team of each algorithm, over
+  the same 100 evaluation episodes: the final metrics and each team's mean return.
 
 MPE episodes are 25 steps (PressurePlate's 500); the scalar return is the mean over agents of their rewards, summed
 over the episode (state that when comparing with other reports).
@@ -56,6 +59,9 @@ class Experiment:
     hyperparams: dict[str, Any] = field(default_factory=lambda: dict(FAST))
     timesteps: int = 300_000
     curve_episodes: int = 20
+    #: For competitive tasks: the team whose policies are swapped in cross-play (the other team keeps
+    #: the other algorithm's), as the paper's predator-prey table and Figure 5 do.
+    crossplay_team: str | None = None
 
 
 EXPERIMENTS = {
@@ -71,7 +77,17 @@ EXPERIMENTS = {
     "spread": Experiment(
         "sb3_maddpg/SimpleSpread-v0", ["landmark_distance_mean", "collisions", "return"], env_kwargs=dict(N=3)
     ),
-    "adversary": Experiment("sb3_maddpg/SimpleAdversary-v0", ["good_success", "adversary_success", "return"]),
+    "adversary": Experiment(
+        "sb3_maddpg/SimpleAdversary-v0",
+        ["good_success", "adversary_success", "landmarks_covered", "return"],
+        crossplay_team="adversary",
+    ),
+    "tag": Experiment("sb3_maddpg/SimpleTag-v0", ["touches", "return"], crossplay_team="adversary"),
+    "keep_away": Experiment(
+        "sb3_maddpg/SimplePush-v0",
+        ["agent_goal_distance_mean", "adversary_goal_distance_mean", "return"],
+        crossplay_team="adversary",
+    ),
     "crypto": Experiment("sb3_maddpg/SimpleCrypto-v0", ["bob_accuracy", "eve_accuracy", "return"]),
     "pressureplate_4p": Experiment(
         "sb3_maddpg/PressurePlate-linear-4p-v0",
@@ -104,7 +120,7 @@ def run(name: str, experiment: Experiment, seeds: list[int], timesteps: int, eva
         return gym.make(experiment.env_id, **experiment.env_kwargs)
 
     random = evaluate_agents(RandomPolicy(make_env().action_space, 0), make_env(), 100, seed=10_000).summary()
-    finals, curves = [], []
+    finals, curves, models = [], [], {}
     for algo_name, algo in ALGOS.items():
         for seed in seeds:
             callback = MetricsEvalCallback(make_env, eval_freq=eval_every, n_episodes=experiment.curve_episodes)
@@ -113,6 +129,7 @@ def run(name: str, experiment: Experiment, seeds: list[int], timesteps: int, eva
             model.learn(timesteps, callback=callback)
             cpu = time.process_time() - start
             final = evaluate_agents(model, make_env(), 100, seed=10_000).summary()
+            models[algo_name, seed] = model
             finals.append({"algo": algo_name, "seed": seed, "cpu_seconds": round(cpu, 1), **final})
             curves += [{"algo": algo_name, "seed": seed, **point} for point in callback.history]
             print(
@@ -122,6 +139,9 @@ def run(name: str, experiment: Experiment, seeds: list[int], timesteps: int, eva
                 flush=True,
             )
     finals.append({"algo": "random", "seed": 0, "cpu_seconds": 0.0, **random})
+    if experiment.crossplay_team is not None:
+        rows = crossplay(models, make_env, experiment.crossplay_team, seeds)
+        write_csv(out / "crossplay.csv", rows)
     write_csv(out / "final.csv", finals)
     write_csv(out / "curves.csv", curves)
     for metric in experiment.metrics:
@@ -129,6 +149,45 @@ def run(name: str, experiment: Experiment, seeds: list[int], timesteps: int, eva
             curves, random, metric, f"{name}: {experiment.env_id} {experiment.env_kwargs or ''}", out / f"{metric}.png"
         )
     return finals
+
+
+class TeamSwap:
+    """Acts with ``team_model`` for the agents of ``team`` and with ``other_model`` for the rest."""
+
+    def __init__(self, team_model: Any, other_model: Any, in_team: np.ndarray) -> None:
+        self.team_model, self.other_model, self.in_team = team_model, other_model, in_team
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=False):
+        team_action = self.team_model.predict(observation, state, episode_start, deterministic)[0]
+        action = self.other_model.predict(observation, state, episode_start, deterministic)[0].copy()
+        action[self.in_team] = team_action[self.in_team]
+        return action, None
+
+
+def crossplay(models: dict, make_env, team: str, seeds: list[int]) -> list[dict]:
+    """Each algorithm's ``team`` against each algorithm's other agents, per seed, on the same 100 episodes."""
+    env = make_env()
+    spec = env.unwrapped.agent_spec
+    in_team = np.array([t == team for t in spec.teams])
+    rows = []
+    for seed in seeds:
+        for team_algo in ALGOS:
+            for other_algo in ALGOS:
+                policy = TeamSwap(models[team_algo, seed], models[other_algo, seed], in_team)
+                result = evaluate_agents(policy, env, 100, seed=10_000)
+                returns = np.mean(result.agent_returns, axis=0)
+                rows.append(
+                    {
+                        "seed": seed,
+                        f"{team}_algo": team_algo,
+                        "other_algo": other_algo,
+                        f"{team}_return": float(returns[in_team].mean()),
+                        "other_return": float(returns[~in_team].mean()),
+                        **result.summary(),
+                    }
+                )
+                print(f"crossplay seed {seed}: {team} {team_algo} vs {other_algo}: {rows[-1]}", flush=True)
+    return rows
 
 
 def write_csv(path: pathlib.Path, rows: list[dict]) -> None:
