@@ -66,11 +66,11 @@ class Experiment:
 
 EXPERIMENTS = {
     "speaker_listener": Experiment(
-        "sb3_maddpg/SimpleSpeakerListener-v0", ["target_reached", "target_distance", "return"]
+        "sb3_maddpg/SimpleSpeakerListener-v0", ["target_reached", "target_touched", "target_distance", "return"]
     ),
     "speaker_listener_discrete": Experiment(
         "sb3_maddpg/SimpleSpeakerListener-v0",
-        ["target_reached", "target_distance", "return"],
+        ["target_reached", "target_touched", "target_distance", "return"],
         env_kwargs=dict(continuous_actions=False),
         hyperparams=dict(FAST, gumbel_estimator="straight_through", gumbel_temperature=0.7),
     ),

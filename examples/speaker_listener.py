@@ -103,11 +103,13 @@ def main() -> None:
     results["random"] = evaluate_agents(random, eval_env, args.eval_episodes, seed=10_000).summary()
 
     print(f"\n{ENV_ID}, {args.eval_episodes} evaluation episodes (25 steps), deterministic policies")
-    print(f"{'policy':<8} {'target reach':>13} {'avg distance':>13} {'mean return':>12} {'CPU s':>7}")
+    columns = f"{'target reach':>13} {'touches it':>11} {'avg distance':>13} {'mean return':>12} {'CPU s':>7}"
+    print(f"{'policy':<8} {columns}")
     for name, summary in results.items():
         cpu = f"{cpu_seconds[name]:.0f}" if name in cpu_seconds else "-"
         print(
-            f"{name:<8} {summary['target_reached']:>13.1%} {summary['target_distance']:>13.3f} "
+            f"{name:<8} {summary['target_reached']:>13.1%} {summary['target_touched']:>11.1%} "
+            f"{summary['target_distance']:>13.3f} "
             f"{summary['return']:>12.2f} {cpu:>7}"
         )
     plot(curves, results["random"]["target_distance"], args.out / "learning_curve.png")

@@ -14,8 +14,13 @@ Metrics in ``infos[agent]["metrics"]``:
 
 - ``target_distance``: ``||p_listener - p_target||`` in the current state;
 - ``target_distance_mean``: its mean over the states after each step of the episode so far;
-- ``target_reached``: 1.0 when ``target_distance`` is below the target landmark's size (0.04),
-  else 0.0; its value on the last step is the paper's success.
+- ``target_reached``: 1.0 when ``target_distance`` is below the target landmark's size (0.04):
+  the listener's centre is on the landmark; else 0.0;
+- ``target_touched``: 1.0 when the listener's disc touches the target's (``target_distance`` below
+  the sum of their sizes, 0.075 + 0.04, the contact of the collision and touch metrics), else 0.0.
+
+The paper does not define its "reaches target"; on the last step these two are the strict
+and the contact reading of its success.
 """
 
 from __future__ import annotations
@@ -31,7 +36,7 @@ from .metrics import closest_distance
 
 
 class SpeakerListenerMetrics(MetricTracker):
-    """Distance of the listener to the target landmark, and whether it is on it."""
+    """Distance of the listener to the target landmark, whether it is on it, and whether it touches it."""
 
     means: ClassVar[dict[str, str]] = {"target_distance": "target_distance_mean"}
 
@@ -40,7 +45,11 @@ class SpeakerListenerMetrics(MetricTracker):
         # mpe2 stores the task on the speaker: goal_a is the listener, goal_b the target landmark.
         listener, target = speaker.goal_a, speaker.goal_b
         distance = closest_distance(positions([listener]), target.state.p_pos)
-        return {"target_distance": distance, "target_reached": float(distance < target.size)}
+        return {
+            "target_distance": distance,
+            "target_reached": float(distance < target.size),
+            "target_touched": float(distance < target.size + listener.size),
+        }
 
 
 class raw_env(MPEMetricsEnv):

@@ -310,8 +310,12 @@ def test_speaker_listener_metrics_by_hand():
     place(listener, (0.5, -0.45))  # 0.05 > the landmark size 0.04
     metrics = env.tracker.update(world)
     assert metrics["target_reached"] == 0.0 and metrics["target_distance_mean"] == pytest.approx(0.05)
+    assert metrics["target_touched"] == 1.0  # 0.05 < 0.04 + the listener's 0.075
     place(listener, (0.5, -0.4))
-    assert env.tracker.update(world)["target_distance_mean"] == pytest.approx((0.05 + 0.1) / 2)
+    metrics = env.tracker.update(world)
+    assert metrics["target_distance_mean"] == pytest.approx((0.05 + 0.1) / 2) and metrics["target_touched"] == 1.0
+    place(listener, (0.5, -0.38))  # 0.12 > 0.115
+    assert env.tracker.update(world)["target_touched"] == 0.0
 
 
 def test_spread_metrics_by_hand():
