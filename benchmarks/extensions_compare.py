@@ -3,22 +3,31 @@
 Each run is short (a CPU minute or less), so these are smoke-scale comparisons, not the
 paper's protocol:
 
-- ``estimators``: the discrete estimators of Tilbury et al. (2023) on speaker-listener;
+- ``estimators``: the discrete estimators of Tilbury et al. (2023) on speaker-listener, or on
+  PressurePlate ``linear-4p`` (``--task pressureplate``; ``--variants`` picks some);
 - ``inferred``: inferred against true policies on speaker-listener (discrete, as the paper);
-- ``ensembles``: K=3 ensembles against single policies on keep-away (SimplePush), each role
-  of each model played against each role of the other (cross-play).
+- ``ensembles``: K=3 ensembles against single policies on keep-away (SimplePush) or
+  predator-prey (``--task predator_prey``, SimpleTag), each role of each model played against
+  each role of the other (cross-play), with the normalised scores of the paper's Figure 5.
 
 Every run prints one JSON line: its configuration, seed, the evaluation curve (task metric
 every ``--eval-every`` steps on the same seeded episodes), the final evaluation and the CPU
 seconds it took.
 
     python benchmarks/extensions_compare.py estimators --seeds 0 1 --steps 12000
+    python benchmarks/extensions_compare.py ensembles --task predator_prey --seeds 0 1 --steps 100000
+
+Normalised scores (Figure 5): for one seed, each role's mean return in each of the four
+pairings, rescaled so that the role's worst pairing is 0 and its best is 1; a model's score in
+a role is the mean over the two opponents it faced.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import pathlib
+import sys
 import time
 from typing import Any
 
@@ -30,8 +39,23 @@ import sb3_maddpg  # noqa: F401  (registers the env ids)
 from sb3_maddpg import MADDPG
 from sb3_maddpg.common.evaluation import evaluate_agents
 
+sys.path.insert(0, str(pathlib.Path(__file__).parent))
+from reproduce import TeamSwap
+
 SPEAKER_LISTENER = "sb3_maddpg/SimpleSpeakerListener-v0"
 PUSH = "sb3_maddpg/SimplePush-v0"
+TAG = "sb3_maddpg/SimpleTag-v0"
+PRESSUREPLATE = "sb3_maddpg/PressurePlate-linear-4p-v0"
+#: env, env keywords, extra model keywords, curve metric of each task an estimator study runs on.
+ESTIMATOR_TASKS: dict[str, tuple[str, dict, dict, str]] = {
+    "speaker_listener": (SPEAKER_LISTENER, dict(continuous_actions=False), {}, "target_distance_mean"),
+    "pressureplate": (PRESSUREPLATE, {}, dict(gamma=0.99), "furthest_room"),
+}
+#: env and curve metric (the good team's) of each task an ensemble study runs on.
+ENSEMBLE_TASKS: dict[str, tuple[str, str]] = {
+    "keep_away": (PUSH, "agent_goal_distance_mean"),
+    "predator_prey": (TAG, "touches"),
+}
 COMMON = dict(train_freq=4, batch_size=256, learning_starts=1000, buffer_size=100_000)
 
 ESTIMATORS: dict[str, dict[str, Any]] = {
@@ -59,17 +83,18 @@ def final_summary(model: Any, env: gym.Env) -> dict[str, float]:
     return evaluate_agents(model, env, 100, seed=20_000).summary()
 
 
-def run_estimators(seeds: list[int], steps: int, every: int) -> None:
-    for name, kwargs in ESTIMATORS.items():
+def run_estimators(seeds: list[int], steps: int, every: int, task: str, variants: list[str] | None) -> None:
+    env_id, env_kwargs, task_kwargs, metric = ESTIMATOR_TASKS[task]
+    for name in variants or ESTIMATORS:
         for seed in seeds:
             model, env, curve, cpu = train_with_curve(
-                SPEAKER_LISTENER, dict(continuous_actions=False), kwargs, seed, steps, every, "target_distance_mean"
+                env_id, env_kwargs, {**task_kwargs, **ESTIMATORS[name]}, seed, steps, every, metric
             )
-            print(json.dumps(dict(study="estimators", variant=name, seed=seed, curve=curve, cpu_s=cpu,
+            print(json.dumps(dict(study="estimators", task=task, variant=name, seed=seed, curve=curve, cpu_s=cpu,
                                   final=final_summary(model, env))), flush=True)  # fmt: skip
 
 
-def run_inferred(seeds: list[int], steps: int, every: int) -> None:
+def run_inferred(seeds: list[int], steps: int, every: int, task: str, variants: list[str] | None) -> None:
     for name, kwargs in {"true policies": {}, "inferred policies": dict(infer_policies=True)}.items():
         for seed in seeds:
             model, env, curve, cpu = train_with_curve(
@@ -80,48 +105,60 @@ def run_inferred(seeds: list[int], steps: int, every: int) -> None:
                                   final=final_summary(model, env))), flush=True)  # fmt: skip
 
 
-def evaluate_crossplay(env: gym.Env, adversary: MADDPG, agent: MADDPG, adversary_index: int, episodes: int):
-    """The adversary of one model against the good agent of another, on the same seeded episodes.
+def normalised_scores(rows: list[dict], role: str) -> dict[str, float]:
+    """Figure 5's normalised score of each model in ``role`` (``"adversary"`` or ``"agent"``), one seed.
 
-    ``episode_start`` is passed, so an ensemble draws its sub-policies afresh every episode.
+    The role's return in each pairing is rescaled to [0, 1] between its worst and best pairing;
+    a model's score is the mean over the opponents it faced.
     """
-    returns, agent_distance = np.zeros(env.unwrapped.agent_spec.n_agents), []
-    for episode in range(episodes):
-        obs, _ = env.reset(seed=20_000 + episode)
-        done, start = False, np.array([True])
-        while not done:
-            action = agent.predict(obs, episode_start=start, deterministic=True)[0].copy()
-            action[adversary_index] = adversary.predict(obs, episode_start=start, deterministic=True)[0][
-                adversary_index
-            ]
-            obs, _, terminated, truncated, info = env.step(action)
-            returns += info["agent_rewards"]
-            done, start = terminated or truncated, np.array([False])
-        agent_distance.append(info["metrics"]["agent_goal_distance_mean"])
-    return returns / episodes, float(np.mean(agent_distance))
+    returns = np.array([row[f"{role}_return"] for row in rows])
+    low, high = returns.min(), returns.max()
+    scaled = (returns - low) / (high - low) if high > low else np.full(len(rows), 0.5)
+    models = sorted({row[role] for row in rows})
+    return {
+        model: float(np.mean([v for v, row in zip(scaled, rows, strict=True) if row[role] == model]))
+        for model in models
+    }
 
 
-def run_ensembles(seeds: list[int], steps: int, every: int) -> None:
+def run_ensembles(seeds: list[int], steps: int, every: int, task: str, variants: list[str] | None) -> None:
+    env_id, metric = ENSEMBLE_TASKS[task]
     for seed in seeds:
         models = {}
         for name, kwargs in {"single": {}, "ensemble K=3": dict(n_sub_policies=3)}.items():
-            model, env, curve, cpu = train_with_curve(PUSH, {}, kwargs, seed, steps, every, "agent_goal_distance_mean")
+            model, env, curve, cpu = train_with_curve(env_id, {}, kwargs, seed, steps, every, metric)
             models[name] = model
-            print(json.dumps(dict(study="ensembles", variant=name, seed=seed, curve=curve, cpu_s=cpu)), flush=True)
-        env = gym.make(PUSH)
-        adversary = env.unwrapped.agent_spec.names.index("adversary_0")
+            print(json.dumps(dict(study="ensembles", task=task, variant=name, seed=seed, curve=curve, cpu_s=cpu)),
+                  flush=True)  # fmt: skip
+        env = gym.make(env_id)
+        in_team = np.array([team == "adversary" for team in env.unwrapped.agent_spec.teams])
+        rows = []
         for adversary_name, adversary_model in models.items():
             for agent_name, agent_model in models.items():
-                returns, distance = evaluate_crossplay(env, adversary_model, agent_model, adversary, 100)
-                print(json.dumps(dict(study="ensembles-crossplay", seed=seed, adversary=adversary_name,
-                                      agent=agent_name, adversary_return=float(returns[adversary]),
-                                      agent_return=float(returns[1 - adversary]),
-                                      agent_goal_distance_mean=distance)), flush=True)  # fmt: skip
+                # episode_start is passed, so an ensemble draws its sub-policies afresh every episode.
+                result = evaluate_agents(TeamSwap(adversary_model, agent_model, in_team), env, 100, seed=20_000)
+                returns = result.agent_returns.mean(axis=0)
+                rows.append(dict(adversary=adversary_name, agent=agent_name,
+                                 adversary_return=float(returns[in_team].mean()),
+                                 agent_return=float(returns[~in_team].mean()),
+                                 **{metric: result.mean(metric)}))  # fmt: skip
+        for row in rows:
+            print(json.dumps(dict(study="ensembles-crossplay", task=task, seed=seed, **row)), flush=True)
+        scores = {role: normalised_scores(rows, role) for role in ("adversary", "agent")}
+        print(json.dumps(dict(study="ensembles-normalised", task=task, seed=seed, scores=scores)), flush=True)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("study", choices=["estimators", "inferred", "ensembles"])
+    parser.add_argument(
+        "--task",
+        default=None,
+        help="estimators: speaker_listener | pressureplate; ensembles: keep_away | predator_prey",
+    )
+    parser.add_argument(
+        "--variants", nargs="+", default=None, help=f"estimators to run (default all: {list(ESTIMATORS)})"
+    )
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--steps", type=int, default=12_000)
     parser.add_argument("--eval-every", type=int, default=3_000)
@@ -129,8 +166,9 @@ def main() -> None:
     args = parser.parse_args()
     th.set_num_threads(args.threads)
     np.set_printoptions(precision=3)
+    default_task = {"estimators": "speaker_listener", "inferred": "speaker_listener", "ensembles": "keep_away"}
     {"estimators": run_estimators, "inferred": run_inferred, "ensembles": run_ensembles}[args.study](
-        args.seeds, args.steps, args.eval_every
+        args.seeds, args.steps, args.eval_every, args.task or default_task[args.study], args.variants
     )
 
 

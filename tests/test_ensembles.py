@@ -190,3 +190,19 @@ def test_ensemble_learns_cooperative_communication():
     model.learn(2000)
     trained = evaluate_agents(model, env, n_episodes=20, seed=1000).mean("target_distance_mean")
     assert trained < 0.85 * untrained, (trained, untrained)
+
+
+def test_evaluation_draws_new_sub_policies_every_episode():
+    env = gym.make(SPREAD, max_cycles=5)
+    model = MADDPG("MlpPolicy", env, n_sub_policies=4, **FAST)
+    drawn = []
+    original = model._draw_sub_policies
+
+    def spy(n_rows: int) -> np.ndarray:
+        drawn.append(original(n_rows))
+        return drawn[-1]
+
+    model._draw_sub_policies = spy
+    evaluate_agents(model, env, n_episodes=12, seed=0)
+    assert len(drawn) == 12, "one draw per episode"
+    assert len({d.tobytes() for d in drawn}) > 1, "the 12 draws were all the same"

@@ -64,7 +64,8 @@ def evaluate_agents(
     Episode ``k`` resets with seed ``seed + k``, so two policies evaluated with the same seed
     face the same start states.
 
-    :param model: anything with SB3's ``predict`` (a model, :class:`RandomPolicy`)
+    :param model: anything with SB3's ``predict`` (a model, :class:`RandomPolicy`); it gets
+        ``episode_start`` on each episode's first step, so an ensemble draws new sub-policies there
     :param env: a joint env, or a function that builds one
     :param n_episodes: number of episodes
     :param seed: seed of the first episode's reset
@@ -77,7 +78,8 @@ def evaluate_agents(
         obs, info = env.reset(seed=seed + episode)
         done, total, length, agent_total = False, 0.0, 0, 0.0
         while not done:
-            action, _ = model.predict(obs, deterministic=deterministic)
+            # episode_start, as SB3's evaluate_policy passes it: a policy ensemble redraws its sub-policies.
+            action, _ = model.predict(obs, episode_start=np.array([length == 0]), deterministic=deterministic)
             obs, reward, terminated, truncated, info = env.step(action)
             total, length = total + float(reward), length + 1
             agent_total = agent_total + info.get("agent_rewards", 0.0)
