@@ -12,6 +12,7 @@ deterministic policies, the same start states for every policy), and writes unde
 - ``final.csv``: one row per (algorithm, seed) with every final metric and the CPU seconds;
 - ``curves.csv``: the learning curves (algorithm, seed, timesteps, metrics);
 - ``<metric>.png``: each curve's mean over seeds with a min-max band, and the random policy;
+- ``<algo>_seed<seed>.zip``: the trained models (``MADDPG.load`` / ``IDDPG.load``);
 - ``crossplay.csv`` (competitive tasks): for each seed, every pairing of one algorithm's
   ``crossplay_team`` (the adversaries, or predators) with the other team of each algorithm, over
   the same 100 evaluation episodes: the final metrics and each team's mean return.
@@ -130,6 +131,7 @@ def run(name: str, experiment: Experiment, seeds: list[int], timesteps: int, eva
             cpu = time.process_time() - start
             final = evaluate_agents(model, make_env(), 100, seed=10_000).summary()
             models[algo_name, seed] = model
+            model.save(out / f"{algo_name.lower()}_seed{seed}.zip")
             finals.append({"algo": algo_name, "seed": seed, "cpu_seconds": round(cpu, 1), **final})
             curves += [{"algo": algo_name, "seed": seed, **point} for point in callback.history]
             print(
