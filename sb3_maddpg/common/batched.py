@@ -42,61 +42,10 @@ class BatchedLinear(nn.Module):
     def forward(self, x: th.Tensor) -> th.Tensor:
         """:param x: ``(n_members, batch, in_features)``
         :return: ``(n_members, batch, out_features)``"""
-        return batched_linear(x, self.weight, self.bias)
+        return th.baddbmm(self.bias, x, self.weight)
 
     def extra_repr(self) -> str:
         return f"n_members={self.n_members}, in_features={self.in_features}, out_features={self.out_features}"
-
-
-#: Layers with at most this many outputs (critic heads, actor heads) take :class:`_NarrowLinear`.
-NARROW_OUT_FEATURES = 8
-
-
-def batched_linear(x: th.Tensor, weight: th.Tensor, bias: th.Tensor) -> th.Tensor:
-    """``x @ weight + bias`` per member: ``(M, B, in) x (M, in, out) -> (M, B, out)``.
-
-    :param x: ``(n_members, batch, in_features)``
-    :param weight: ``(n_members, in_features, out_features)``
-    :param bias: ``(n_members, 1, out_features)``
-    """
-    if weight.shape[-1] <= NARROW_OUT_FEATURES:
-        return _NarrowLinear.apply(x, weight, bias)
-    return th.baddbmm(bias, x, weight)
-
-
-class _NarrowLinear(th.autograd.Function):
-    """A batched linear layer with few outputs, computed in the orientation CPU BLAS handles well.
-
-    On CPU, ``bmm`` of ``(M, B, H) x (M, H, 1)`` runs several times slower than the same product
-    written as ``(M, 1, H) x (M, H, B)``, and so do the backward products with a 1-wide or
-    5-wide inner dimension. This computes the output transposed, the input gradient of a 1-wide
-    head as a broadcast product, and the weight gradient transposed; the values are those of
-    ``baddbmm(bias, x, weight)`` (up to float rounding).
-    """
-
-    @staticmethod
-    def forward(x: th.Tensor, weight: th.Tensor, bias: th.Tensor) -> th.Tensor:
-        return th.baddbmm(bias.transpose(1, 2), weight.transpose(1, 2), x.transpose(1, 2)).transpose(1, 2)
-
-    @staticmethod
-    def setup_context(ctx, inputs, output) -> None:
-        x, weight, _ = inputs
-        ctx.save_for_backward(x, weight)
-
-    @staticmethod
-    def backward(ctx, grad_output: th.Tensor):
-        x, weight = ctx.saved_tensors
-        grad_x = grad_weight = grad_bias = None
-        if ctx.needs_input_grad[0]:
-            if weight.shape[-1] == 1:
-                grad_x = grad_output * weight.transpose(1, 2)
-            else:
-                grad_x = th.bmm(grad_output, weight.transpose(1, 2))
-        if ctx.needs_input_grad[1]:
-            grad_weight = th.bmm(grad_output.transpose(1, 2), x).transpose(1, 2).contiguous()
-        if ctx.needs_input_grad[2]:
-            grad_bias = grad_output.sum(dim=1, keepdim=True)
-        return grad_x, grad_weight, grad_bias
 
 
 class BatchedMLP(nn.Sequential):

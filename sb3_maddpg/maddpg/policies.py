@@ -12,7 +12,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
 from sb3_maddpg.common import opponent_models
-from sb3_maddpg.common.batched import BatchedLinear, BatchedMLP, BranchedCritic, batched_linear
+from sb3_maddpg.common.batched import BatchedLinear, BatchedMLP, BranchedCritic
 from sb3_maddpg.common.ensembles import select_sub_policies, sub_policy_mean
 from sb3_maddpg.common.gumbel import MASKED_LOGIT, sample_categorical, sample_gumbel_softmax
 from sb3_maddpg.envs.joint_env import AgentSpec
@@ -46,7 +46,7 @@ def _rest_of_critic(critic: BatchedMLP, hidden: th.Tensor, detach: bool = False)
     """
     for module in list(critic)[1:]:
         if isinstance(module, BatchedLinear) and detach:
-            hidden = batched_linear(hidden, module.weight.detach(), module.bias.detach())
+            hidden = th.baddbmm(module.bias.detach(), hidden, module.weight.detach())
         else:
             hidden = module(hidden)
     return hidden.squeeze(-1)
