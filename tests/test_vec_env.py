@@ -46,6 +46,10 @@ def test_steps_like_dummy_vec_env(team_reward, reward):
                     assert info[key] == expected
                 else:
                     np.testing.assert_allclose(np.asarray(info[key], float), np.asarray(expected, float), atol=1e-6)
+        if dones.any():
+            for i in np.flatnonzero(dones):  # the new episode's reset info, as DummyVecEnv keeps it
+                assert batched.reset_infos[i]["metrics"] == dummy.reset_infos[i]["metrics"]
+                np.testing.assert_array_equal(batched.reset_infos[i]["state"], dummy.reset_infos[i]["state"])
     assert dones.sum() == 0 and batched.get_attr("agent_spec")[0] == dummy.get_attr("agent_spec")[0]
 
 

@@ -61,13 +61,16 @@ class BatchedVecEnv(VecEnv):
         self._returns[:] = 0.0
         self._lengths[:] = 0
         self._starts[:] = time.time()
-        metrics = self.batch.metrics()
-        self.reset_infos = [{"metrics": {k: float(v[i]) for k, v in metrics.items()}} for i in range(self.num_envs)]
-        if self._has_state:
-            self._state = self.batch.state()
-            for i, info in enumerate(self.reset_infos):
-                info["state"] = self._state[i].copy()
+        self._state = self.batch.state() if self._has_state else None
+        self.reset_infos = [self._reset_info(i) for i in range(self.num_envs)]
         return observations
+
+    def _reset_info(self, index: int) -> dict[str, Any]:
+        """What ``JointEnv.reset`` returns as ``info`` for world ``index`` (call after its reset)."""
+        info: dict[str, Any] = {"metrics": {key: float(values[index]) for key, values in self.batch.metrics().items()}}
+        if self._state is not None:
+            info["state"] = self._state[index].copy()
+        return info
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = actions
@@ -118,8 +121,10 @@ class BatchedVecEnv(VecEnv):
             self._lengths[dones] = 0
             self._starts[dones] = now
             if next_state is not None:
-                next_state = self.batch.state()
+                next_state = self.batch.state()  # the new episodes' first states
         self._state = next_state
+        for i in np.flatnonzero(dones):
+            self.reset_infos[i] = self._reset_info(i)
         return observations, team, dones, infos
 
     def close(self) -> None:
