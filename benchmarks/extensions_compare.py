@@ -40,7 +40,7 @@ from sb3_maddpg import MADDPG
 from sb3_maddpg.common.evaluation import evaluate_agents
 
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
-from reproduce import TeamSwap
+from reproduce import TeamSwap, normalised_scores
 
 SPEAKER_LISTENER = "sb3_maddpg/SimpleSpeakerListener-v0"
 PUSH = "sb3_maddpg/SimplePush-v0"
@@ -105,22 +105,6 @@ def run_inferred(seeds: list[int], steps: int, every: int, task: str, variants: 
                                   final=final_summary(model, env))), flush=True)  # fmt: skip
 
 
-def normalised_scores(rows: list[dict], role: str) -> dict[str, float]:
-    """Figure 5's normalised score of each model in ``role`` (``"adversary"`` or ``"agent"``), one seed.
-
-    The role's return in each pairing is rescaled to [0, 1] between its worst and best pairing;
-    a model's score is the mean over the opponents it faced.
-    """
-    returns = np.array([row[f"{role}_return"] for row in rows])
-    low, high = returns.min(), returns.max()
-    scaled = (returns - low) / (high - low) if high > low else np.full(len(rows), 0.5)
-    models = sorted({row[role] for row in rows})
-    return {
-        model: float(np.mean([v for v, row in zip(scaled, rows, strict=True) if row[role] == model]))
-        for model in models
-    }
-
-
 def run_ensembles(seeds: list[int], steps: int, every: int, task: str, variants: list[str] | None) -> None:
     env_id, metric = ENSEMBLE_TASKS[task]
     for seed in seeds:
@@ -144,7 +128,7 @@ def run_ensembles(seeds: list[int], steps: int, every: int, task: str, variants:
                                  **{metric: result.mean(metric)}))  # fmt: skip
         for row in rows:
             print(json.dumps(dict(study="ensembles-crossplay", task=task, seed=seed, **row)), flush=True)
-        scores = {role: normalised_scores(rows, role) for role in ("adversary", "agent")}
+        scores = {role: normalised_scores(rows, role, f"{role}_return") for role in ("adversary", "agent")}
         print(json.dumps(dict(study="ensembles-normalised", task=task, seed=seed, scores=scores)), flush=True)
 
 

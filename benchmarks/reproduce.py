@@ -15,7 +15,9 @@ deterministic policies, the same start states for every policy), and writes unde
 - ``<algo>_seed<seed>.zip``: the trained models (``MADDPG.load`` / ``IDDPG.load``);
 - ``crossplay.csv`` (competitive tasks): for each seed, every pairing of one algorithm's
   ``crossplay_team`` (the adversaries, or predators) with the other team of each algorithm, over
-  the same 100 evaluation episodes: the final metrics and each team's mean return.
+  the same 100 evaluation episodes: the final metrics and each team's mean return;
+  ``crossplay_normalised.csv``: the paper's Figure 5 scores from it (per seed and role, each
+  algorithm's return rescaled between the role's worst and best pairing, averaged over opponents).
 
 MPE episodes are 25 steps (PressurePlate's 500); the scalar return is the mean over agents of their rewards, summed
 over the episode (state that when comparing with other reports).
@@ -144,6 +146,7 @@ def run(name: str, experiment: Experiment, seeds: list[int], timesteps: int, eva
     if experiment.crossplay_team is not None:
         rows = crossplay(models, make_env, experiment.crossplay_team, seeds)
         write_csv(out / "crossplay.csv", rows)
+        write_csv(out / "crossplay_normalised.csv", normalised_rows(rows, experiment.crossplay_team, seeds))
     write_csv(out / "final.csv", finals)
     write_csv(out / "curves.csv", curves)
     for metric in experiment.metrics:
@@ -190,6 +193,34 @@ def crossplay(models: dict, make_env, team: str, seeds: list[int]) -> list[dict]
                 )
                 print(f"crossplay seed {seed}: {team} {team_algo} vs {other_algo}: {rows[-1]}", flush=True)
     return rows
+
+
+def normalised_scores(rows: list[dict], model_key: str, return_key: str) -> dict[str, float]:
+    """The paper's Figure 5 score of each model in one role, from the cross-play rows of one seed.
+
+    The role's return (``row[return_key]``) in each pairing is rescaled to [0, 1] between its
+    worst and best pairing; a model's score (``row[model_key]``) is the mean over the opponents it
+    faced.
+    """
+    returns = np.array([row[return_key] for row in rows], dtype=float)
+    low, high = returns.min(), returns.max()
+    scaled = (returns - low) / (high - low) if high > low else np.full(len(rows), 0.5)
+    models = sorted({row[model_key] for row in rows})
+    return {
+        model: float(np.mean([v for v, row in zip(scaled, rows, strict=True) if row[model_key] == model]))
+        for model in models
+    }
+
+
+def normalised_rows(rows: list[dict], team: str, seeds: list[int]) -> list[dict]:
+    """Per seed and role, each algorithm's normalised score (see :func:`normalised_scores`)."""
+    out = []
+    for seed in seeds:
+        of_seed = [row for row in rows if int(row["seed"]) == seed]
+        for role, model_key in ((team, f"{team}_algo"), ("other", "other_algo")):
+            for algo, score in normalised_scores(of_seed, model_key, f"{role}_return").items():
+                out.append({"seed": seed, "role": role, "algo": algo, "normalised_score": score})
+    return out
 
 
 def write_csv(path: pathlib.Path, rows: list[dict]) -> None:
