@@ -96,8 +96,8 @@ def _time_vec(kwargs: dict[str, Any], seconds: float) -> tuple[int, float, float
 
     vec_env = make_vec_env("sb3_maddpg/RoverDomain-v0", seed=0, **kwargs)
     rng = np.random.default_rng(0)
-    actions = rng.uniform(-1.0, 1.0, (_BATCH // vec_env.num_envs, *vec_env.action_space.shape))
-    actions = np.repeat(actions[:, None], vec_env.num_envs, axis=1).astype(np.float32)
+    actions = rng.uniform(-1.0, 1.0, (_BATCH // vec_env.num_envs, vec_env.num_envs, *vec_env.action_space.shape))
+    actions = actions.astype(np.float32)
     vec_env.reset()
     calls, start, cpu_start = 0, time.perf_counter(), time.process_time()
     while time.perf_counter() - start < seconds:

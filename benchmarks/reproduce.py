@@ -157,7 +157,7 @@ def run(name: str, experiment: Experiment, seeds: list[int], timesteps: int, eva
 
 
 class TeamSwap:
-    """Acts with ``team_model`` for the agents of ``team`` and with ``other_model`` for the rest."""
+    """Acts with ``team_model`` for the agents where ``in_team`` is true and with ``other_model`` for the rest."""
 
     def __init__(self, team_model: Any, other_model: Any, in_team: np.ndarray) -> None:
         self.team_model, self.other_model, self.in_team = team_model, other_model, in_team

@@ -344,11 +344,12 @@ def make_joint_env(
     the env.
     """
     if isinstance(parallel_env_fn, str):
-        parallel_env_fn = _load(parallel_env_fn)
+        parallel_env_fn = load_entry_point(parallel_env_fn)
     return JointEnv(parallel_env_fn(**env_kwargs), team_reward=team_reward, teams=teams)
 
 
-def _load(entry_point: str) -> Callable[..., Any]:
+def load_entry_point(entry_point: str) -> Callable[..., Any]:
+    """The object an entry point ``"module.path:attr"`` names (as Gymnasium's registry spells them)."""
     import importlib
 
     module_name, _, attr = entry_point.partition(":")

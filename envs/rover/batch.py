@@ -3,8 +3,8 @@
 The PettingZoo env pays a fixed cost of a few dozen small numpy calls and a few dicts per step,
 whatever the world's size; stepping a batch of worlds in the same calls spreads that cost over
 them. Each world is exactly the :class:`~sb3_maddpg.envs.rover.rover_domain_v0.RoverDomainEnv`
-of the same keywords and seed: its episode starts come from that env's own ``reset`` (so the
-random streams are the same), and its steps go through the same :mod:`.world` and
+of the same keywords and seed: its episode starts come from that env's own ``start_positions``
+(so the random streams are the same), and its steps go through the same :mod:`.world` and
 :mod:`.sensors` code, with the worlds along a leading axis.
 
 SB3 steps it through :class:`sb3_maddpg.common.vec_env.BatchedVecEnv`; this module itself
@@ -64,7 +64,7 @@ class RoverDomainBatch:
         )
         self._rover_positions = np.zeros((self.n_envs, base.n_rovers, 2))
         self._poi_positions = np.zeros((self.n_envs, base.n_pois, 2))
-        self._poi_values = np.broadcast_to(base.poi_values, (self.n_envs, base.n_pois))
+        self.poi_values = base.poi_values
         self._steps = np.zeros(self.n_envs, dtype=np.int64)
         self._no_terminations = np.zeros((self.n_envs, base.n_rovers), dtype=bool)
 
@@ -84,10 +84,9 @@ class RoverDomainBatch:
         """
         indices = range(self.n_envs) if worlds is None else np.flatnonzero(worlds)
         for i in indices:
-            env = self.worlds[i]
-            env.reset(seed=None if seeds is None else seeds[i], options=None if options is None else options[i])
-            self._rover_positions[i] = env._rover_positions
-            self._poi_positions[i] = env._poi_positions
+            self._rover_positions[i], self._poi_positions[i] = self.worlds[i].start_positions(
+                None if seeds is None else seeds[i], None if options is None else options[i]
+            )
         self._steps[indices] = 0
         self._scores.reset(worlds)
         return self._sensors.observe(self._rover_positions, self._poi_positions)[0]
@@ -119,22 +118,13 @@ class RoverDomainBatch:
 
     def metrics(self) -> dict[str, np.ndarray]:
         """The task metrics of every world so far, ``(n_envs,)`` each (as in the env's ``info["metrics"]``)."""
-        return {
-            "pois_observed": self._scores.pois_observed.astype(np.float64),
-            "global_reward": np.asarray(self._scores.team_g, dtype=np.float64),
-        }
+        return {"pois_observed": self._scores.pois_observed.astype(np.float64), "global_reward": self._scores.team_g}
 
     def state(self) -> np.ndarray:
         """Every world's global state, ``(n_envs, state_dim)`` float32, laid out as the env's ``state()``."""
-        return np.concatenate(
-            (
-                self._rover_positions.reshape(self.n_envs, -1),
-                self._poi_positions.reshape(self.n_envs, -1),
-                self._poi_values,
-                self._scores.best_team[:, 0] > 0.0,
-            ),
-            axis=1,
-        ).astype(np.float32)
+        return world.global_state(
+            self._rover_positions, self._poi_positions, self.poi_values, self._scores.best_team[:, 0] > 0.0
+        )
 
     def render(self, index: int = 0) -> np.ndarray | None:
         """Render world ``index`` (``render_mode="rgb_array"``), as its env would."""

@@ -177,7 +177,6 @@ class RoverDomainEnv(ParallelEnv):
             self.reward,
             self.reward_timing,
         )
-        self._team_g = 0.0
 
     # -- spaces -----------------------------------------------------------------------------
     def observation_space(self, agent: str) -> spaces.Box:
@@ -266,6 +265,21 @@ class RoverDomainEnv(ParallelEnv):
 
     # -- PettingZoo API -----------------------------------------------------------------------
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        self._rover_positions, self._poi_positions = self.start_positions(seed, options)
+        self.agents = list(self.possible_agents)
+        self._steps = 0
+        self._scores.reset()
+        observations, _ = self._observe()
+        infos = {agent: {"metrics": self._metrics()} for agent in self.agents}
+        return observations, infos
+
+    def start_positions(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Draw an episode's rover and POI positions, as :meth:`reset` does (reseeding first when ``seed`` is given).
+
+        :return: ``(n_rovers, 2)`` and ``(n_pois, 2)`` new arrays
+        """
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         options = options or {}
@@ -277,18 +291,7 @@ class RoverDomainEnv(ParallelEnv):
             rover_positions = self.fixed_rover_positions if self.fixed_rover_positions is not None else spawned
         if poi_positions is None:
             poi_positions = self.fixed_poi_positions if self.fixed_poi_positions is not None else placed
-        self._rover_positions = rover_positions.copy()
-        self._poi_positions = poi_positions.copy()
-        self.agents = list(self.possible_agents)
-        self._steps = 0
-        self._clear_scores()
-        observations, _ = self._observe()
-        infos = {agent: {"metrics": self._metrics()} for agent in self.agents}
-        return observations, infos
-
-    def _clear_scores(self) -> None:
-        self._scores.reset()
-        self._team_g = 0.0
+        return rover_positions.copy(), poi_positions.copy()
 
     def step(self, actions: dict[str, Any]):
         if not self.agents:
@@ -333,7 +336,6 @@ class RoverDomainEnv(ParallelEnv):
         The global reward returns one float (the same for every rover), the others one value per rover.
         """
         step_rewards = self._scores.update(distances, self._steps >= self.max_cycles)
-        self._team_g = float(self._scores.team_g)
         return float(step_rewards) if self.reward == "global" else step_rewards
 
     def _observe(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
@@ -342,19 +344,13 @@ class RoverDomainEnv(ParallelEnv):
         return {agent: observations[i] for i, agent in enumerate(self.possible_agents)}, poi_distances
 
     def _metrics(self) -> dict[str, float]:
-        # The best values are >= 0, and > 0 exactly for the POIs observed so far.
-        return {"pois_observed": float(np.count_nonzero(self._scores.best_team[0])), "global_reward": self._team_g}
+        return {"pois_observed": float(self._scores.pois_observed), "global_reward": float(self._scores.team_g)}
 
     def state(self) -> np.ndarray:
         """The global state: see :meth:`_build_state_space` for its layout."""
-        return np.concatenate(
-            (
-                self._rover_positions.ravel(),
-                self._poi_positions.ravel(),
-                self.poi_values,
-                self._scores.best_team[0] > 0.0,
-            )
-        ).astype(np.float32)
+        return world.global_state(
+            self._rover_positions, self._poi_positions, self.poi_values, self._scores.best_team[0] > 0.0
+        )
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

@@ -181,7 +181,7 @@ class SectorSensors:
         visible: np.ndarray,
         lead: tuple[int, ...] = (),
     ) -> np.ndarray:
-        n_bins = self._n_bins * math.prod(lead) if lead else self._n_bins
+        n_bins = self._n_bins * math.prod(lead)
         if self.sensor_model == "summed":
             readings = np.bincount(bins.ravel(), (contributions * visible).ravel(), minlength=n_bins)
         elif self.sensor_model == "density":

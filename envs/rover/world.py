@@ -29,6 +29,26 @@ def move_rovers(positions: np.ndarray, actions: np.ndarray, max_step: float, wor
     return np.minimum(np.maximum(positions + displacement, 0.0), world_size)
 
 
+def global_state(
+    rover_positions: np.ndarray, poi_positions: np.ndarray, poi_values: np.ndarray, observed: np.ndarray
+) -> np.ndarray:
+    """The global state: rover positions, POI positions (x, y interleaved), POI values, POI observed flags.
+
+    :param rover_positions: ``(..., n_rovers, 2)``
+    :param poi_positions: ``(..., n_pois, 2)``
+    :param poi_values: ``(n_pois,)``
+    :param observed: ``(..., n_pois)`` bool
+    :return: ``(..., 2 * n_rovers + 4 * n_pois)`` float32
+    """
+    lead = observed.shape[:-1]
+    if lead:
+        rover_positions, poi_positions = rover_positions.reshape(*lead, -1), poi_positions.reshape(*lead, -1)
+        poi_values = np.broadcast_to(poi_values, observed.shape)
+    else:  # one world, every step: ravel and no broadcast keep it a third of the cost
+        rover_positions, poi_positions = rover_positions.ravel(), poi_positions.ravel()
+    return np.concatenate((rover_positions, poi_positions, poi_values, observed), axis=-1).astype(np.float32)
+
+
 class EpisodeScores:
     """The best value so far of every POI, for the real team and the counterfactual teams, and the rewards they pay.
 
@@ -86,9 +106,11 @@ class EpisodeScores:
             self.team_g = np.where(worlds, 0.0, self.team_g)
 
     @property
-    def pois_observed(self) -> np.ndarray:
+    def pois_observed(self) -> np.ndarray | int:
         """How many POIs the team has observed so far, ``lead``-shaped (best values are > 0 exactly for those)."""
-        return np.count_nonzero(self.best_team[..., 0, :], axis=-1)
+        observed = self.best_team[..., 0, :]
+        # count_nonzero with an axis costs several times more; one world needs none.
+        return np.count_nonzero(observed, axis=-1) if self.lead else np.count_nonzero(observed)
 
     def update(self, distances: np.ndarray, last_step: np.ndarray | bool) -> np.ndarray:
         """Score one step's rover-to-POI distances; return the step's rewards.

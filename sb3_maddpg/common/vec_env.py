@@ -16,7 +16,6 @@ an episode's end ``agent_episode_returns`` and Monitor's ``episode`` record.
 
 from __future__ import annotations
 
-import importlib
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -28,7 +27,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
-from sb3_maddpg.envs.joint_env import TEAM_REWARDS
+from sb3_maddpg.envs.joint_env import TEAM_REWARDS, load_entry_point
 from sb3_maddpg.envs.registration import BATCHED_ENV_TABLE, NAMESPACE
 
 
@@ -62,15 +61,18 @@ class BatchedVecEnv(VecEnv):
         self._lengths[:] = 0
         self._starts[:] = time.time()
         self._state = self.batch.state() if self._has_state else None
-        self.reset_infos = [self._reset_info(i) for i in range(self.num_envs)]
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        self._store_reset_infos(range(self.num_envs))
         return observations
 
-    def _reset_info(self, index: int) -> dict[str, Any]:
-        """What ``JointEnv.reset`` returns as ``info`` for world ``index`` (call after its reset)."""
-        info: dict[str, Any] = {"metrics": {key: float(values[index]) for key, values in self.batch.metrics().items()}}
-        if self._state is not None:
-            info["state"] = self._state[index].copy()
-        return info
+    def _store_reset_infos(self, worlds: Sequence[int]) -> None:
+        """Keep what ``JointEnv.reset`` returns as ``info`` for the worlds just reset (after ``self._state``)."""
+        metrics = self.batch.metrics()
+        for i in worlds:
+            info: dict[str, Any] = {"metrics": {key: float(values[i]) for key, values in metrics.items()}}
+            if self._state is not None:
+                info["state"] = self._state[i].copy()
+            self.reset_infos[i] = info
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = actions
@@ -102,9 +104,10 @@ class BatchedVecEnv(VecEnv):
             if next_state is not None:
                 info["state"], info["next_state"] = self._state[i], next_state[i]
             infos.append(info)
-        if dones.any():
+        ended = np.flatnonzero(dones)
+        if len(ended):
             now = time.time()
-            for i in np.flatnonzero(dones):
+            for i in ended:
                 info = infos[i]
                 returns = self._returns[i].astype(np.float32)
                 team_return = returns.sum() if self.team_reward == "sum" else returns.mean()
@@ -115,7 +118,7 @@ class BatchedVecEnv(VecEnv):
                     "t": round(now - self._starts[i], 6),
                 }
                 info["terminal_observation"] = observations[i].copy()
-            observations = observations.copy()
+            # The batch returns new observation arrays every step: the ended rows can be overwritten.
             observations[dones] = self.batch.reset(worlds=dones)[dones]
             self._returns[dones] = 0.0
             self._lengths[dones] = 0
@@ -123,8 +126,8 @@ class BatchedVecEnv(VecEnv):
             if next_state is not None:
                 next_state = self.batch.state()  # the new episodes' first states
         self._state = next_state
-        for i in np.flatnonzero(dones):
-            self.reset_infos[i] = self._reset_info(i)
+        if len(ended):
+            self._store_reset_infos(ended)
         return observations, team, dones, infos
 
     def close(self) -> None:
@@ -138,7 +141,7 @@ class BatchedVecEnv(VecEnv):
 
     # -- per-world attribute access: the batch's own attributes first, then each world env's -------
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        if hasattr(self.batch, attr_name) and attr_name != "worlds":
+        if hasattr(self.batch, attr_name):
             return [getattr(self.batch, attr_name) for _ in self._get_indices(indices)]
         return [getattr(self.batch.worlds[i], attr_name) for i in self._get_indices(indices)]
 
@@ -177,8 +180,7 @@ def make_vec_env(
     name = env_id.removeprefix(f"{NAMESPACE}/")
     if env_id.startswith(f"{NAMESPACE}/") and name in BATCHED_ENV_TABLE:
         factory, defaults = BATCHED_ENV_TABLE[name]
-        module_name, _, attr = factory.partition(":")
-        batch = getattr(importlib.import_module(module_name), attr)(n_envs=n_envs, **{**defaults, **env_kwargs})
+        batch = load_entry_point(factory)(n_envs=n_envs, **{**defaults, **env_kwargs})
         vec_env = BatchedVecEnv(batch, team_reward=team_reward)
         if seed is not None:
             vec_env.seed(seed)
