@@ -50,6 +50,8 @@ ALGOS = {"MADDPG": MADDPG, "IDDPG": IDDPG}
 FAST = FAST_HYPERPARAMS
 #: 500-step episodes want a longer horizon; Discrete(5) actions through an annealed straight-through estimator.
 PRESSUREPLATE = dict(FAST, gamma=0.99, gumbel_estimator="straight_through", gumbel_temperature="lin_1.0_0.5")
+#: TD3's remedies for the critics' overestimation (MATD3): twin critics, target smoothing, delayed actors.
+TD3_OPTIONS = dict(policy_kwargs=dict(n_critics=2), target_policy_noise=0.2, target_noise_clip=0.5, policy_delay=2)
 
 
 @dataclass
@@ -70,6 +72,11 @@ class Experiment:
 EXPERIMENTS = {
     "speaker_listener": Experiment(
         "sb3_maddpg/SimpleSpeakerListener-v0", ["target_reached", "target_touched", "target_distance", "return"]
+    ),
+    "speaker_listener_td3": Experiment(
+        "sb3_maddpg/SimpleSpeakerListener-v0",
+        ["target_reached", "target_touched", "target_distance", "return"],
+        hyperparams=dict(FAST, **TD3_OPTIONS),
     ),
     "speaker_listener_discrete": Experiment(
         "sb3_maddpg/SimpleSpeakerListener-v0",

@@ -60,18 +60,19 @@ def test_actor_update_sees_own_action_in_own_slot_only():
     actions = th.zeros(4, 3, 5)
     own = th.ones(3, 4, 5, requires_grad=True)
     context = policy.critic_context(obs, None)
-    q = policy.q_values(policy.critic, context, actions, own_actions=own)
+    q = policy.q_values(policy.critic, context, actions, own_actions=own)[0]
     q[1].sum().backward()
     # Critic 1's value depends on agent 1's own action only, not on the others' policy actions.
     assert own.grad[1].abs().sum() > 0 and own.grad[[0, 2]].abs().sum() == 0
 
 
+@pytest.mark.parametrize("n_critics", [1, 2])
 @pytest.mark.parametrize("algo", [MADDPG, IDDPG])
-def test_split_first_layer_matches_the_plain_critic(algo):
+def test_split_first_layer_matches_the_plain_critic(algo, n_critics):
     """The actor update's critic pass (first layer split at the own action) equals the critic on the
     concatenated input, in value and in the gradient to the own actions, and leaves the critic's
-    weights without gradients."""
-    policy = algo("MlpPolicy", SPREAD, **FAST).policy
+    weights without gradients; with twin critics, member k * N + i is critic k of agent i."""
+    policy = algo("MlpPolicy", SPREAD, policy_kwargs=dict(n_critics=n_critics), **FAST).policy
     obs, actions = th.randn(7, 3, 18), th.rand(7, 3, 5) * 2 - 1
     own = (th.rand(3, 7, 5) * 2 - 1).requires_grad_(True)
     context = policy.critic_context(obs, None)
@@ -83,8 +84,9 @@ def test_split_first_layer_matches_the_plain_critic(algo):
         inputs = th.cat([context, joint.flatten(2)], dim=-1)
     else:
         inputs = th.cat([context, own], dim=-1)
-    plain = policy.critic(inputs).squeeze(-1)
+    plain = policy.critic(inputs.repeat(n_critics, 1, 1)).view(n_critics, 3, 7)
     (plain_grad,) = th.autograd.grad(plain.sum(), own)
+    assert fast.shape == (n_critics, 3, 7)
     assert th.allclose(fast, plain, atol=1e-5) and th.allclose(fast_grad, plain_grad, atol=1e-5)
     assert all(p.grad is None for p in policy.critic.parameters())
     assert all(p.requires_grad for p in policy.critic.parameters())

@@ -72,7 +72,7 @@ def test_each_critic_sees_its_own_models_of_the_others():
         assert th.all(joint[i, :, i] == 7.0)  # critic i keeps its own agent's action
         assert th.allclose(joint[i, :, j], modelled[pair])
     q = policy.q_values(policy.critic_target, policy.critic_context(features, None), joint)
-    assert q.shape == (3, 4)
+    assert q.shape == (1, 3, 4)
 
 
 def test_critic_target_uses_the_models_not_the_true_policies():

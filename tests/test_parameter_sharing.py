@@ -38,9 +38,9 @@ def test_q_values_of_each_agent_use_its_id():
     assert context.shape == (3, 4, 3 * 18 + 3)
     q = policy.q_values(policy.critic, context, actions)
     manual = policy.critic(th.cat([context, actions.flatten(1).expand(3, -1, -1)], dim=-1).flatten(0, 1)[None])
-    assert q.shape == (3, 4) and th.allclose(q, manual.view(3, 4), atol=1e-6)
+    assert q.shape == (1, 3, 4) and th.allclose(q[0], manual.view(3, 4), atol=1e-6)
     own = th.zeros(3, 4, 5, requires_grad=True)
-    policy.q_values(policy.critic, context, actions, own_actions=own)[1].sum().backward()
+    policy.q_values(policy.critic, context, actions, own_actions=own)[0, 1].sum().backward()
     assert own.grad[1].abs().sum() > 0 and own.grad[[0, 2]].abs().sum() == 0
 
 

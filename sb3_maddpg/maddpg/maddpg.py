@@ -79,6 +79,11 @@ class MADDPG(OffPolicyAlgorithm):
     :param infer_policies: each agent fits models of the other agents' policies from their
         actions, and its critic's target uses those models instead of the true target policies
     :param inference_entropy_weight: ``lambda``, the entropy bonus of the inferred-policy fit
+    :param target_policy_noise: TD3's target policy smoothing for continuous actions: the std of
+        the Gaussian noise added to the target actions in the critics' target (0: none, the paper)
+    :param target_noise_clip: the bound of that noise's absolute value
+    :param policy_delay: update the actors and the target networks once every ``policy_delay``
+        critic updates (TD3's delayed policy updates; 1: every update, the paper)
     :param _init_setup_model: build the networks now (``load`` passes ``False``)
     """
 
@@ -118,6 +123,9 @@ class MADDPG(OffPolicyAlgorithm):
         sub_policy_per_team: bool = False,
         infer_policies: bool = False,
         inference_entropy_weight: float = 1e-3,
+        target_policy_noise: float = 0.0,
+        target_noise_clip: float = 0.5,
+        policy_delay: int = 1,
         _init_setup_model: bool = True,
     ) -> None:
         super().__init__(
@@ -153,6 +161,15 @@ class MADDPG(OffPolicyAlgorithm):
             raise ValueError(f"noise_type must be one of {NOISE_TYPES}, got {noise_type!r}.")
         if int(n_sub_policies) != n_sub_policies or n_sub_policies < 1:
             raise ValueError(f"n_sub_policies must be a positive integer (1: no ensemble), got {n_sub_policies!r}.")
+        if int(policy_delay) != policy_delay or policy_delay < 1:
+            raise ValueError(f"policy_delay must be a positive integer (1: no delay), got {policy_delay!r}.")
+        if target_policy_noise < 0 or target_noise_clip < 0:
+            raise ValueError(
+                f"target_policy_noise and target_noise_clip must be >= 0, got {target_policy_noise!r} and "
+                f"{target_noise_clip!r}."
+            )
+        self.target_policy_noise, self.target_noise_clip = target_policy_noise, target_noise_clip
+        self.policy_delay = int(policy_delay)
         self.exploration_noise, self.noise_type = exploration_noise, noise_type
         self.gumbel_estimator, self.gumbel_temperature = gumbel_estimator, gumbel_temperature
         self.gumbel_estimator_kwargs = dict(gumbel_estimator_kwargs or {})
@@ -260,40 +277,48 @@ class MADDPG(OffPolicyAlgorithm):
                 self._gradient_step(policy.inferred, inference_loss)
 
             # Critics: y_i = r_i + gamma * (1 - d_i) * Q'_i(x', mu'_1(o'_1), ..., mu'_N(o'_N));
-            # with inferred policies critic i sees its models mu_hat'_i^j(o'_j) in place of mu'_j, j != i
+            # with inferred policies critic i sees its models mu_hat'_i^j(o'_j) in place of mu'_j, j != i;
+            # with n_critics > 1, Q'_i is the minimum over agent i's target critics (clipped double-Q)
             with th.no_grad():
                 next_outputs = policy.actor_outputs(self.actor_target, next_features, sub_policies)
-                next_actions = policy.differentiable_actions(next_outputs, **gumbel).transpose(0, 1)
+                next_actions = policy.differentiable_actions(next_outputs, **gumbel)
+                if self.target_policy_noise > 0 and not policy.discrete:  # TD3's target policy smoothing
+                    noise = th.randn_like(next_actions) * self.target_policy_noise
+                    noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
+                    next_actions = (next_actions + noise).clamp(-1.0, 1.0) * policy.act_mask[:, None]
+                next_actions = next_actions.transpose(0, 1)
                 if self.infer_policies:
                     next_actions = policy.inferred_joint_actions(
                         policy.inferred_target, next_features, next_actions, **gumbel
                     )
                 next_context = policy.critic_context(next_features, data.next_states)
-                next_q = policy.q_values(self.critic_target, next_context, next_actions)
+                next_q = policy.q_values(self.critic_target, next_context, next_actions).min(dim=0).values
                 target_q = data.agent_rewards.T + (1.0 - data.agent_dones.T) * self.gamma * next_q
-            q = policy.q_values(self.critic, context, actions)
-            critic_loss = (q - target_q).pow(2).mean(dim=1)  # one loss per agent
+            q = policy.q_values(self.critic, context, actions)  # (n_critics, N, B)
+            critic_loss = (q - target_q).pow(2).mean(dim=2)  # one loss per critic and agent
             self._gradient_step(self.critic, critic_loss)
+            critic_losses.append(critic_loss.detach().mean(dim=0))
+            if self._n_updates % self.policy_delay != 0:
+                continue
 
             # Actors: maximise Q_i(x, a_1, ..., mu_i(o_i), ..., a_N), the others' actions from the buffer, with an
             # L2 penalty on mu_i's pre-activation output; ensembles: each sub-policy on the rows it acted in,
             # averaged over the agent's K sub-policies
             outputs = policy.actor_outputs(self.actor, features, sub_policies)
             own_actions = policy.differentiable_actions(outputs, **gumbel)
-            actor_q = policy.q_values(self.critic, context, actions, own_actions=own_actions)  # no critic grads
+            actor_q = policy.q_values(self.critic, context, actions, own_actions=own_actions)[0]  # no critic grads
             actor_loss = policy.sub_policy_mean(-actor_q + self.actor_reg * policy.output_l2(outputs), sub_policies)
             self._gradient_step(self.actor, actor_loss)
 
             # Polyak: theta' <- tau * theta + (1 - tau) * theta', for critics, actors (and inferred policies) at once
             with th.no_grad():
                 th._foreach_lerp_(self._target_params, self._online_params, self.tau)
-            critic_losses.append(critic_loss.detach())
             actor_losses.append(actor_loss.detach())
             if self.infer_policies:
                 inference_losses.append(inference_loss.detach())
                 inference_errors.append(policy.inferred_error(inferred.detach(), outputs.detach()))
-        self._record_losses(th.stack(critic_losses).mean(0), th.stack(actor_losses).mean(0))
-        if self.infer_policies:
+        self._record_losses(th.stack(critic_losses).mean(0), th.stack(actor_losses).mean(0) if actor_losses else None)
+        if self.infer_policies and inference_errors:
             self._record_inference(th.stack(inference_losses).mean(0), th.stack(inference_errors).mean(0))
 
     def _gradient_step(self, module: nn.Module, losses: th.Tensor) -> None:
@@ -309,15 +334,17 @@ class MADDPG(OffPolicyAlgorithm):
         return [*optimizers, self.policy.inferred.optimizer] if self.infer_policies else optimizers
 
     # -- logging --------------------------------------------------------------------------------
-    def _record_losses(self, critic_losses: th.Tensor, actor_losses: th.Tensor) -> None:
+    def _record_losses(self, critic_losses: th.Tensor, actor_losses: th.Tensor | None) -> None:
+        """Per-agent losses (a critic loss is the mean over the agent's critics); no actor loss when
+        ``policy_delay`` skipped every actor update of this call."""
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/critic_loss", critic_losses.mean().item())
-        self.logger.record("train/actor_loss", actor_losses.mean().item())
-        for name, critic_loss, actor_loss in zip(
-            self.agent_spec.names, critic_losses.tolist(), actor_losses.tolist(), strict=True
-        ):
+        for name, critic_loss in zip(self.agent_spec.names, critic_losses.tolist(), strict=True):
             self.logger.record(f"train/critic_loss/{name}", critic_loss)
-            self.logger.record(f"train/actor_loss/{name}", actor_loss)
+        if actor_losses is not None:
+            self.logger.record("train/actor_loss", actor_losses.mean().item())
+            for name, actor_loss in zip(self.agent_spec.names, actor_losses.tolist(), strict=True):
+                self.logger.record(f"train/actor_loss/{name}", actor_loss)
         if self.agent_spec.discrete:
             self.logger.record("train/temperature", self.temperature)
 

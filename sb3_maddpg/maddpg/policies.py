@@ -82,6 +82,9 @@ class MADDPGPolicy(BasePolicy):
     :param infer_policies: also build each agent's approximations of the other agents'
         policies (the algorithm's ``infer_policies`` sets it), see
         :mod:`~sb3_maddpg.common.opponent_models`
+    :param n_critics: critics per agent (TD3's clipped double-Q, as in MATD3): each agent's critic
+        target takes the minimum over its ``n_critics`` target critics, and its actor follows the
+        first critic; 1 is the paper's single critic
     :param optimizer_class: optimizer class for actors and critics
     :param optimizer_kwargs: extra optimizer arguments
     """
@@ -103,6 +106,7 @@ class MADDPGPolicy(BasePolicy):
         share_parameters: bool = False,
         n_sub_policies: int = 1,
         infer_policies: bool = False,
+        n_critics: int = 1,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
     ) -> None:
@@ -127,6 +131,7 @@ class MADDPGPolicy(BasePolicy):
         self.share_parameters = share_parameters
         self.n_sub_policies = n_sub_policies
         self.infer_policies = infer_policies
+        self.n_critics = n_critics
         self._check_options()
         if observation_encoder is not None:
             observation_encoder.requires_grad_(train_encoder)
@@ -155,6 +160,8 @@ class MADDPGPolicy(BasePolicy):
             )
         if int(self.n_sub_policies) != self.n_sub_policies or self.n_sub_policies < 1:
             raise ValueError(f"n_sub_policies must be a positive integer, got {self.n_sub_policies!r}.")
+        if int(self.n_critics) != self.n_critics or self.n_critics < 1:
+            raise ValueError(f"n_critics must be a positive integer (2: clipped double-Q), got {self.n_critics!r}.")
         if self.infer_policies and not self.centralised_critic:
             raise ValueError(
                 "infer_policies=True replaces the other agents' policies in a centralised critic's target; "
@@ -199,12 +206,13 @@ class MADDPGPolicy(BasePolicy):
 
     def _build(self, lr_schedule: Schedule) -> None:
         pi_arch, qf_arch = _split_net_arch(self.net_arch)
-        # Where each critic's own agent's action enters its first layer (see _q_with_own_actions).
-        members = th.arange(self.n_agents)[:, None]
-        slots = members * self.act_dim if self.centralised_critic else th.zeros_like(members)
-        own_rows = self.critic_context_dim() + slots + th.arange(self.act_dim)
+        # Where each critic's own agent's action enters its first layer (see _q_with_own_actions);
+        # critic member k * N + i is critic k of agent i.
+        agents = th.arange(self.n_agents)[:, None]
+        slots = agents * self.act_dim if self.centralised_critic else th.zeros_like(agents)
+        own_rows = (self.critic_context_dim() + slots + th.arange(self.act_dim)).repeat(self.n_critics, 1)
         self.register_buffer("own_action_rows", own_rows, persistent=False)
-        self.register_buffer("member_index", members, persistent=False)
+        self.register_buffer("member_index", th.arange(self.n_critics * self.n_agents)[:, None], persistent=False)
         self.actor = self._make_actor(pi_arch)
         self.actor_target = self._make_actor(pi_arch)
         self.actor_target.load_state_dict(self.actor.state_dict())
@@ -235,7 +243,7 @@ class MADDPGPolicy(BasePolicy):
 
     def _make_critic(self, hidden: list[int]) -> nn.Module:
         context, actions = self.critic_context_dim(), self.critic_action_dim()
-        members = 1 if self.share_parameters else self.n_agents
+        members = self.n_critics * (1 if self.share_parameters else self.n_agents)
         if self.critic_branch_size is not None:
             return BranchedCritic(members, context, actions, self.critic_branch_size, hidden, self.activation_fn)
         return BatchedMLP(members, context + actions, hidden, 1, self.activation_fn)
@@ -258,6 +266,7 @@ class MADDPGPolicy(BasePolicy):
             share_parameters=self.share_parameters,
             n_sub_policies=self.n_sub_policies,
             infer_policies=self.infer_policies,
+            n_critics=self.n_critics,
             optimizer_class=self.optimizer_class,
             optimizer_kwargs=self.optimizer_kwargs,
         )
@@ -337,7 +346,7 @@ class MADDPGPolicy(BasePolicy):
         actions: th.Tensor,
         own_actions: th.Tensor | None = None,
     ) -> th.Tensor:
-        """Every agent's Q-value ``(N, B)``.
+        """Every critic's Q-value ``(n_critics, N, B)``.
 
         :param critic: ``self.critic`` or ``self.critic_target``
         :param context: from :meth:`critic_context`
@@ -361,8 +370,14 @@ class MADDPGPolicy(BasePolicy):
         """Whether ``critic`` is a plain MLP per agent, whose first layer can be split (see :func:`_first_layer`)."""
         return isinstance(critic, BatchedMLP) and not self.share_parameters
 
+    def _per_critic(self, rows: th.Tensor) -> th.Tensor:
+        """``(N, ...)`` inputs of the N agents' critics to ``(n_critics * N, ...)``, one copy per critic."""
+        if self.n_critics == 1:
+            return rows
+        return rows.unsqueeze(0).expand(self.n_critics, *rows.shape).reshape(-1, *rows.shape[1:])
+
     def _critic_actions(self, actions: th.Tensor, own_actions: th.Tensor | None) -> th.Tensor:
-        """The action part of each critic's input, ``(N, B, critic_action_dim)``."""
+        """The action part of each agent's critic input, ``(N, B, critic_action_dim)``."""
         if not self.centralised_critic:
             return actions.transpose(0, 1) if own_actions is None else own_actions
         if actions.dim() == 4:
@@ -376,13 +391,17 @@ class MADDPGPolicy(BasePolicy):
         self, critic: nn.Module, context: th.Tensor, actions: th.Tensor, own_actions: th.Tensor | None
     ) -> th.Tensor:
         critic_actions = self._critic_actions(actions, own_actions)
+        n_rows = (self.n_critics, self.n_agents, -1)
         if self._layered_per_agent(critic):
-            hidden = _first_layer(context, critic_actions, critic[0].weight, critic[0].bias)
-            return _rest_of_critic(critic, hidden)
+            hidden = _first_layer(
+                self._per_critic(context), self._per_critic(critic_actions), critic[0].weight, critic[0].bias
+            )
+            return _rest_of_critic(critic, hidden).view(n_rows)
         inputs = th.cat([context, critic_actions], dim=-1)
-        if self.share_parameters:  # the shared critic reads every agent's rows (with its id in the context)
-            return critic(inputs.flatten(0, 1).unsqueeze(0)).view(self.n_agents, -1)
-        return critic(inputs).squeeze(-1)
+        if self.share_parameters:  # each shared critic reads every agent's rows (with its id in the context)
+            inputs = inputs.flatten(0, 1).unsqueeze(0).expand(self.n_critics, -1, -1)
+            return critic(inputs).view(n_rows)
+        return critic(self._per_critic(inputs)).view(n_rows)
 
     def _q_with_own_actions(
         self, critic: BatchedMLP, context: th.Tensor, actions: th.Tensor, own_actions: th.Tensor
@@ -396,10 +415,11 @@ class MADDPGPolicy(BasePolicy):
         """
         weight = critic[0].weight.detach()
         with th.no_grad():
-            hidden = _first_layer(context, self._critic_actions(actions, None), weight, critic[0].bias)
-        own_weight = weight[self.member_index, self.own_action_rows]  # (N, act_dim, H)
-        hidden = hidden + th.bmm(own_actions - actions.transpose(0, 1), own_weight)
-        return _rest_of_critic(critic, hidden, detach=True)
+            critic_actions = self._per_critic(self._critic_actions(actions, None))
+            hidden = _first_layer(self._per_critic(context), critic_actions, weight, critic[0].bias)
+        own_weight = weight[self.member_index, self.own_action_rows]  # (n_critics * N, act_dim, H)
+        hidden = hidden + th.bmm(self._per_critic(own_actions - actions.transpose(0, 1)), own_weight)
+        return _rest_of_critic(critic, hidden, detach=True).view(self.n_critics, self.n_agents, -1)
 
     # -- inferred policies of the other agents ------------------------------------------------
     def inferred_outputs(self, inferred: nn.Module, features: th.Tensor) -> th.Tensor:
