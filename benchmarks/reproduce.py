@@ -69,18 +69,18 @@ class Experiment:
     crossplay_team: str | None = None
 
 
+SPEAKER_LISTENER_METRICS = ["target_reached", "target_touched", "target_nearest", "target_distance", "return"]
+
 EXPERIMENTS = {
-    "speaker_listener": Experiment(
-        "sb3_maddpg/SimpleSpeakerListener-v0", ["target_reached", "target_touched", "target_distance", "return"]
-    ),
+    "speaker_listener": Experiment("sb3_maddpg/SimpleSpeakerListener-v0", SPEAKER_LISTENER_METRICS),
     "speaker_listener_td3": Experiment(
         "sb3_maddpg/SimpleSpeakerListener-v0",
-        ["target_reached", "target_touched", "target_distance", "return"],
+        SPEAKER_LISTENER_METRICS,
         hyperparams=dict(FAST, **TD3_OPTIONS),
     ),
     "speaker_listener_discrete": Experiment(
         "sb3_maddpg/SimpleSpeakerListener-v0",
-        ["target_reached", "target_touched", "target_distance", "return"],
+        SPEAKER_LISTENER_METRICS,
         env_kwargs=dict(continuous_actions=False),
         hyperparams=dict(FAST, gumbel_estimator="straight_through", gumbel_temperature=0.7),
     ),

@@ -17,10 +17,13 @@ Metrics in ``infos[agent]["metrics"]``:
 - ``target_reached``: 1.0 when ``target_distance`` is below the target landmark's size (0.04):
   the listener's centre is on the landmark; else 0.0;
 - ``target_touched``: 1.0 when the listener's disc touches the target's (``target_distance`` below
-  the sum of their sizes, 0.075 + 0.04, the contact of the collision and touch metrics), else 0.0.
+  the sum of their sizes, 0.075 + 0.04, the contact of the collision and touch metrics), else 0.0;
+- ``target_nearest``: 1.0 when the target is the landmark nearest the listener, else 0.0: the
+  listener went the way the message said (a third of the episodes, about, for a listener that
+  ignores it).
 
-The paper does not define its "reaches target"; on the last step these two are the strict
-and the contact reading of its success.
+The paper does not define its "reaches target"; on the last step ``target_reached`` and
+``target_touched`` are the strict and the contact reading of its success.
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ from .metrics import closest_distance
 
 
 class SpeakerListenerMetrics(MetricTracker):
-    """Distance of the listener to the target landmark, whether it is on it, and whether it touches it."""
+    """Distance of the listener to the target landmark, whether it is on it, touches it, or is nearest it."""
 
     means: ClassVar[dict[str, str]] = {"target_distance": "target_distance_mean"}
 
@@ -45,10 +48,12 @@ class SpeakerListenerMetrics(MetricTracker):
         # mpe2 stores the task on the speaker: goal_a is the listener, goal_b the target landmark.
         listener, target = speaker.goal_a, speaker.goal_b
         distance = closest_distance(positions([listener]), target.state.p_pos)
+        others = [landmark for landmark in world.landmarks if landmark is not target]
         return {
             "target_distance": distance,
             "target_reached": float(distance < target.size),
             "target_touched": float(distance < target.size + listener.size),
+            "target_nearest": float(distance < closest_distance(positions(others), listener.state.p_pos)),
         }
 
 

@@ -292,12 +292,13 @@ class MADDPG(OffPolicyAlgorithm):
                         policy.inferred_target, next_features, next_actions, **gumbel
                     )
                 next_context = policy.critic_context(next_features, data.next_states)
-                next_q = policy.q_values(self.critic_target, next_context, next_actions).min(dim=0).values
+                next_q = policy.q_values(self.critic_target, next_context, next_actions)
+                next_q = next_q.min(dim=0).values if policy.n_critics > 1 else next_q[0]
                 target_q = data.agent_rewards.T + (1.0 - data.agent_dones.T) * self.gamma * next_q
             q = policy.q_values(self.critic, context, actions)  # (n_critics, N, B)
             critic_loss = (q - target_q).pow(2).mean(dim=2)  # one loss per critic and agent
             self._gradient_step(self.critic, critic_loss)
-            critic_losses.append(critic_loss.detach().mean(dim=0))
+            critic_losses.append(critic_loss.detach())
             if self._n_updates % self.policy_delay != 0:
                 continue
 
@@ -317,7 +318,9 @@ class MADDPG(OffPolicyAlgorithm):
             if self.infer_policies:
                 inference_losses.append(inference_loss.detach())
                 inference_errors.append(policy.inferred_error(inferred.detach(), outputs.detach()))
-        self._record_losses(th.stack(critic_losses).mean(0), th.stack(actor_losses).mean(0) if actor_losses else None)
+        # Per agent: the mean over the updates and over the agent's critics.
+        critic_loss_means = th.stack(critic_losses).mean(dim=(0, 1))
+        self._record_losses(critic_loss_means, th.stack(actor_losses).mean(0) if actor_losses else None)
         if self.infer_policies and inference_errors:
             self._record_inference(th.stack(inference_losses).mean(0), th.stack(inference_errors).mean(0))
 
