@@ -1,6 +1,6 @@
 """Why a speaker-listener listener stops short: probe a trained model's critics and listener.
 
-For evaluation episodes of a model saved by ``reproduce.py`` (``MADDPG_seed0.zip``...), at step 20
+For evaluation episodes of a model saved by ``reproduce.py`` (``maddpg_seed0.zip``...), at step 20
 (when the listener has come to rest), this prints:
 
 - both agents' Q-values for the listener's action and for forces of growing size towards the
@@ -8,14 +8,19 @@ For evaluation episodes of a model saved by ``reproduce.py`` (``MADDPG_seed0.zip
   non-positive value: a positive or much larger listener Q is the listener critic's overestimate;
 - the listener's force with its velocity set to zero as it is moved onto the target along the
   line to it. A listener that converges on the target pulls towards it all the way; one that
-  pushes away near it settles on a ring around the target.
+  pushes away near it settles on a ring around the target;
+- the same at the target itself (at rest there, reward 0 forever): both critics' values of the
+  policy's force and of no force;
+- the final metrics of ``reproduce.py``'s 100 evaluation episodes (the same start states),
+  ``target_nearest`` among them: whether the listener went where the message said.
 
-    python benchmarks/speaker_listener_probe.py results/reproduce/speaker_listener/MADDPG_seed0.zip
+    python benchmarks/speaker_listener_probe.py results/reproduce/speaker_listener/maddpg_seed0.zip
 """
 
 from __future__ import annotations
 
 import argparse
+import pathlib
 
 import gymnasium as gym
 import numpy as np
@@ -23,6 +28,7 @@ import torch as th
 
 import sb3_maddpg  # noqa: F401
 from sb3_maddpg import IDDPG, MADDPG
+from sb3_maddpg.common.evaluation import evaluate_agents
 
 ENV_ID = "sb3_maddpg/SimpleSpeakerListener-v0"
 PROBE_STEP = 20
@@ -75,6 +81,15 @@ def probe(model, episode_seed: int) -> None:
         force = listener_force(model.predict(shifted, deterministic=True)[0][1])
         along = float(force @ to_target / distance)
         print(f"  moved {moved:.0%} of the way, at rest: force {np.round(force, 2)}, {along:+.2f} towards the target")
+    at_target = shifted  # moved 100 %: on the target, at rest
+    action, _ = model.predict(at_target, deterministic=True)
+    still = action.copy()
+    still[1] = listener_action(np.zeros(2))
+    q_policy, q_still = q_values(model, at_target, action), q_values(model, at_target, still)
+    print(
+        f"  on the target at rest: Q of the policy's force (speaker {q_policy[0]:+.3f}, listener {q_policy[1]:+.3f}), "
+        f"of no force (speaker {q_still[0]:+.3f}, listener {q_still[1]:+.3f})"
+    )
 
 
 def main() -> None:
@@ -82,10 +97,12 @@ def main() -> None:
     parser.add_argument("model", help="a MADDPG or IDDPG zip trained on SimpleSpeakerListener-v0")
     parser.add_argument("--episodes", type=int, default=3)
     args = parser.parse_args()
-    algo = IDDPG if "IDDPG" in args.model else MADDPG
+    algo = IDDPG if "iddpg" in pathlib.Path(args.model).name.lower() else MADDPG
     model = algo.load(args.model)
     for episode in range(args.episodes):
         probe(model, episode)
+    summary = evaluate_agents(model, gym.make(ENV_ID), 100, seed=10_000).summary()
+    print("100 evaluation episodes:", ", ".join(f"{key} {value:.3f}" for key, value in summary.items()))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,75 @@
+"""Speaker-listener under changed hyperparameters: where the listener ends, at four checkpoints.
+
+Trains MADDPG (or IDDPG) in the fast preset with the given overrides (JSON; ``policy_kwargs``
+is merged into the preset's), and after each quarter of ``--timesteps`` evaluates 200
+deterministic episodes (the same start states for every run) and prints one JSON line: the final
+distance (mean and the 10/25/50/75/90 % quantiles), the on-target, touch and nearest-landmark
+rates, the distance over the episodes where the target is the nearest landmark, and the CPU
+seconds so far.
+
+    python benchmarks/speaker_listener_sweep.py fast 160000 '{}'
+    python benchmarks/speaker_listener_sweep.py td3 160000 \\
+        '{"policy_kwargs": {"n_critics": 2}, "target_policy_noise": 0.2, "policy_delay": 2}'
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import time
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+
+import sb3_maddpg  # noqa: F401
+from sb3_maddpg import IDDPG, MADDPG
+from sb3_maddpg.common.evaluation import evaluate_agents
+from sb3_maddpg.zoo.presets import FAST_HYPERPARAMS
+
+ENV_ID = "sb3_maddpg/SimpleSpeakerListener-v0"
+
+
+def report(name: str, model, timesteps: int, cpu_start: float) -> dict:
+    result = evaluate_agents(model, gym.make(ENV_ID), 200, seed=10_000)
+    distance, nearest = result.final_metrics["target_distance"], result.final_metrics["target_nearest"] > 0
+    return {
+        "name": name,
+        "at": timesteps,
+        "cpu_s": round(time.process_time() - cpu_start),
+        "dist": round(float(distance.mean()), 3),
+        "touched": result.mean("target_touched"),
+        "reached": result.mean("target_reached"),
+        "nearest": result.mean("target_nearest"),
+        "dist_when_nearest": round(float(distance[nearest].mean()), 3) if nearest.any() else None,
+        "q": [round(float(x), 3) for x in np.quantile(distance, [0.1, 0.25, 0.5, 0.75, 0.9])],
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("name", help="a label for the printed lines (and the saved model's file name)")
+    parser.add_argument("timesteps", type=int)
+    parser.add_argument("overrides", type=json.loads, help="JSON keyword arguments over the fast preset")
+    parser.add_argument("--iddpg", action="store_true", help="train IDDPG instead of MADDPG")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/speaker_listener_sweep"))
+    args = parser.parse_args()
+    th.set_num_threads(1)
+    overrides = dict(args.overrides)
+    policy_kwargs = {**FAST_HYPERPARAMS.get("policy_kwargs", {}), **overrides.pop("policy_kwargs", {})}
+    hyperparams = {**FAST_HYPERPARAMS, **overrides, "policy_kwargs": policy_kwargs}
+    algo = IDDPG if args.iddpg else MADDPG
+    model = algo("MlpPolicy", gym.make(ENV_ID), seed=args.seed, **hyperparams)
+    cpu_start, done = time.process_time(), 0
+    for checkpoint in sorted({args.timesteps * k // 4 for k in (1, 2, 3, 4)}):
+        model.learn(checkpoint - done, reset_num_timesteps=done == 0)
+        done = checkpoint
+        print(json.dumps(report(args.name, model, done, cpu_start)), flush=True)
+    args.out.mkdir(parents=True, exist_ok=True)
+    model.save(args.out / f"{args.name}.zip")
+
+
+if __name__ == "__main__":
+    main()
