@@ -102,3 +102,30 @@ def test_twin_critic_model_saves_and_loads(tmp_path):
 def test_bad_td3_options_are_refused(options, message):
     with pytest.raises(ValueError, match=message):
         MADDPG("MlpPolicy", SPREAD, **options)
+
+
+@pytest.mark.parametrize(
+    "layout",
+    [
+        dict(policy_kwargs=dict(share_parameters=True)),
+        dict(policy_kwargs=dict(net_arch=dict(pi=[32], qf=[16, 16]), critic_branch_size=8)),
+        dict(infer_policies=True),
+        dict(n_sub_policies=2),
+    ],
+    ids=["shared", "branched", "inferred", "ensemble"],
+)
+def test_twin_critics_in_every_critic_layout(layout):
+    """Twin critics are independent networks in every layout: the actor pass uses the first, the
+    target the smaller."""
+    layout = {**layout, "policy_kwargs": {**layout.get("policy_kwargs", {}), "n_critics": 2}}
+    model = MADDPG("MlpPolicy", SPREAD, **layout, **FAST).learn(100)
+    policy = model.policy
+    data = model.replay_buffer.sample(8)
+    context = policy.critic_context(data.observations, data.states)
+    q = policy.q_values(model.critic, context, policy.buffer_actions(data.actions))
+    assert q.shape == (2, 3, 8) and not th.allclose(q[0], q[1])
+    own = th.zeros(3, 8, 5, requires_grad=True)
+    q_own = policy.q_values(model.critic, context, policy.buffer_actions(data.actions), own_actions=own)
+    assert q_own.shape == (2, 3, 8)
+    q_own[0, 1].sum().backward()
+    assert own.grad[1].abs().sum() > 0 and own.grad[[0, 2]].abs().sum() == 0

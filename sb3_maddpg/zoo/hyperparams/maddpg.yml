@@ -35,7 +35,7 @@ paper:
 
 # MPE scenarios of the paper: more frequent, smaller updates than the paper's, which learn
 # in a shorter budget (the settings of examples/speaker_listener.py).
-sb3_maddpg/SimpleSpeakerListener-v0: &mpe
+sb3_maddpg/SimplePush-v0: &mpe
   n_timesteps: !!float 1e6
   policy: MlpPolicy
   learning_rate: !!float 1e-3
@@ -51,13 +51,20 @@ sb3_maddpg/SimpleSpeakerListener-v0: &mpe
   actor_reg: !!float 1e-3
   policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.ReLU)"
 
+# Cooperative communication: TD3's remedies for the critics' overestimate (twin critics with
+# clipped double-Q, target policy smoothing, delayed actor updates) brought the listener closer
+# to its target on both seeds tried, 200,000 steps each (docs/results.rst, speaker-listener).
+sb3_maddpg/SimpleSpeakerListener-v0:
+  <<: *mpe
+  policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.ReLU, n_critics=2)"
+  target_policy_noise: 0.2
+  target_noise_clip: 0.5
+  policy_delay: 2
+
 # The paper's navigation and predator-prey runs used 128 units.
 sb3_maddpg/SimpleSpread-v0:
   <<: *mpe
   policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU)"
-
-sb3_maddpg/SimplePush-v0:
-  <<: *mpe
 
 sb3_maddpg/SimpleAdversary-v0:
   <<: *mpe
