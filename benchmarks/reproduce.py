@@ -41,7 +41,7 @@ import sb3_maddpg  # noqa: F401
 from sb3_maddpg import IDDPG, MADDPG
 from sb3_maddpg.common.callbacks import MetricsEvalCallback
 from sb3_maddpg.common.evaluation import RandomPolicy, evaluate_agents
-from sb3_maddpg.zoo.presets import FAST_HYPERPARAMS, PAPER_HYPERPARAMS
+from sb3_maddpg.zoo.presets import FAST_HYPERPARAMS, PAPER_HYPERPARAMS, TD3_OPTIONS
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
@@ -50,8 +50,6 @@ ALGOS = {"MADDPG": MADDPG, "IDDPG": IDDPG}
 FAST = FAST_HYPERPARAMS
 #: 500-step episodes want a longer horizon; Discrete(5) actions through an annealed straight-through estimator.
 PRESSUREPLATE = dict(FAST, gamma=0.99, gumbel_estimator="straight_through", gumbel_temperature="lin_1.0_0.5")
-#: TD3's remedies for the critics' overestimation (MATD3): twin critics, target smoothing, delayed actors.
-TD3_OPTIONS = dict(policy_kwargs=dict(n_critics=2), target_policy_noise=0.2, target_noise_clip=0.5, policy_delay=2)
 
 
 @dataclass
@@ -120,7 +118,9 @@ def paper_hyperparams(experiment: Experiment) -> dict[str, Any]:
     """The paper's settings (an update every 100 steps, batch 1024, lr 1e-2, soft Gumbel-softmax at
     temperature 1) with the experiment's settings that neither preset fixes."""
     own = {k: v for k, v in experiment.hyperparams.items() if k not in FAST and k not in PAPER_HYPERPARAMS}
-    return {**PAPER_HYPERPARAMS, **own}
+    # The experiment's policy keywords (TD3's n_critics) go on top of the paper's networks.
+    policy_kwargs = {**PAPER_HYPERPARAMS["policy_kwargs"], **experiment.hyperparams.get("policy_kwargs", {})}
+    return {**PAPER_HYPERPARAMS, **own, "policy_kwargs": policy_kwargs}
 
 
 def run(name: str, experiment: Experiment, seeds: list[int], timesteps: int, eval_every: int, out: pathlib.Path):

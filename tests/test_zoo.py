@@ -63,6 +63,15 @@ def test_paper_entry_equals_the_python_preset(algo):
     assert paper == presets.PAPER_HYPERPARAMS
 
 
+def test_speaker_listener_entry_is_the_fast_preset_with_the_td3_options():
+    entry = read_yaml("maddpg")["sb3_maddpg/SimpleSpeakerListener-v0"]
+    policy_kwargs = eval(entry.pop("policy_kwargs"), {"nn": nn})
+    assert policy_kwargs.pop("n_critics") == presets.TD3_OPTIONS["policy_kwargs"]["n_critics"]
+    options = {k: v for k, v in presets.TD3_OPTIONS.items() if k != "policy_kwargs"}
+    assert {k: entry[k] for k in options} == options
+    assert {k: entry[k] for k in presets.FAST_HYPERPARAMS} == presets.FAST_HYPERPARAMS
+
+
 def test_the_python_preset_builds_the_paper_model():
     model = MADDPG("MlpPolicy", gym.make(ENV, **presets.PAPER_ENV_KWARGS), **presets.PAPER_HYPERPARAMS)
     assert (model.learning_starts, model.batch_size, model.train_freq.frequency) == (25_600, 1024, 100)

@@ -292,8 +292,7 @@ class MADDPG(OffPolicyAlgorithm):
                         policy.inferred_target, next_features, next_actions, **gumbel
                     )
                 next_context = policy.critic_context(next_features, data.next_states)
-                next_q = policy.q_values(self.critic_target, next_context, next_actions)
-                next_q = next_q.min(dim=0).values if policy.n_critics > 1 else next_q[0]
+                next_q = policy.q_values(self.critic_target, next_context, next_actions).min(dim=0).values
                 target_q = data.agent_rewards.T + (1.0 - data.agent_dones.T) * self.gamma * next_q
             q = policy.q_values(self.critic, context, actions)  # (n_critics, N, B)
             critic_loss = (q - target_q).pow(2).mean(dim=2)  # one loss per critic and agent

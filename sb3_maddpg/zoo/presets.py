@@ -53,6 +53,16 @@ FAST_HYPERPARAMS: dict[str, Any] = {
     "tau": 0.01,
 }
 
+#: TD3's remedies for the critics' overestimate (as in MATD3), added to a preset: twin critics per
+#: agent with the smaller target, target policy smoothing, delayed actor and target updates. The
+#: ``SimpleSpeakerListener-v0`` entry of ``hyperparams/maddpg.yml`` adds them to the fast preset.
+TD3_OPTIONS: dict[str, Any] = {
+    "policy_kwargs": {"n_critics": 2},
+    "target_policy_noise": 0.2,
+    "target_noise_clip": 0.5,
+    "policy_delay": 2,
+}
+
 #: Keyword arguments of the environment: 25-step episodes.
 PAPER_ENV_KWARGS: dict[str, Any] = {"max_cycles": 25}
 

@@ -54,6 +54,7 @@ sb3_maddpg/SimplePush-v0: &mpe
 # Cooperative communication: TD3's remedies for the critics' overestimate (twin critics with
 # clipped double-Q, target policy smoothing, delayed actor updates) brought the listener closer
 # to its target on both seeds tried, 200,000 steps each (docs/results.rst, speaker-listener).
+# The values of sb3_maddpg.zoo.presets.TD3_OPTIONS (a test keeps them equal).
 sb3_maddpg/SimpleSpeakerListener-v0:
   <<: *mpe
   policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.ReLU, n_critics=2)"
