@@ -67,7 +67,14 @@ class Experiment:
     crossplay_team: str | None = None
 
 
-SPEAKER_LISTENER_METRICS = ["target_reached", "target_touched", "target_nearest", "target_distance", "return"]
+SPEAKER_LISTENER_METRICS = [
+    "target_reached",
+    "target_touched",
+    "target_touched_ever",
+    "target_nearest",
+    "target_distance",
+    "return",
+]
 
 EXPERIMENTS = {
     "speaker_listener": Experiment("sb3_maddpg/SimpleSpeakerListener-v0", SPEAKER_LISTENER_METRICS),
@@ -75,6 +82,12 @@ EXPERIMENTS = {
         "sb3_maddpg/SimpleSpeakerListener-v0",
         SPEAKER_LISTENER_METRICS,
         hyperparams=dict(FAST, **TD3_OPTIONS),
+    ),
+    # The paper's released code acts on MPE's moves with the soft Gumbel-softmax vector, a mix of forces.
+    "speaker_listener_simplex": Experiment(
+        "sb3_maddpg/SimpleSpeakerListener-v0",
+        SPEAKER_LISTENER_METRICS,
+        hyperparams=dict(FAST, policy_kwargs={"simplex_actions": True}),
     ),
     "speaker_listener_discrete": Experiment(
         "sb3_maddpg/SimpleSpeakerListener-v0",
@@ -123,15 +136,25 @@ def paper_hyperparams(experiment: Experiment) -> dict[str, Any]:
     return {**PAPER_HYPERPARAMS, **own, "policy_kwargs": policy_kwargs}
 
 
-def run(name: str, experiment: Experiment, seeds: list[int], timesteps: int, eval_every: int, out: pathlib.Path):
+def run(
+    name: str,
+    experiment: Experiment,
+    seeds: list[int],
+    timesteps: int,
+    eval_every: int,
+    out: pathlib.Path,
+    algos: list[str] | None = None,
+):
     out.mkdir(parents=True, exist_ok=True)
+    algos = algos or list(ALGOS)
 
     def make_env() -> gym.Env:
         return gym.make(experiment.env_id, **experiment.env_kwargs)
 
     random = evaluate_agents(RandomPolicy(make_env().action_space, 0), make_env(), 100, seed=10_000).summary()
     finals, curves, models = [], [], {}
-    for algo_name, algo in ALGOS.items():
+    for algo_name in algos:
+        algo = ALGOS[algo_name]
         for seed in seeds:
             callback = MetricsEvalCallback(make_env, eval_freq=eval_every, n_episodes=experiment.curve_episodes)
             model = algo("MlpPolicy", make_env(), seed=seed, **experiment.hyperparams)
@@ -150,7 +173,7 @@ def run(name: str, experiment: Experiment, seeds: list[int], timesteps: int, eva
                 flush=True,
             )
     finals.append({"algo": "random", "seed": 0, "cpu_seconds": 0.0, **random})
-    if experiment.crossplay_team is not None:
+    if experiment.crossplay_team is not None and len(algos) == len(ALGOS):
         rows = crossplay(models, make_env, experiment.crossplay_team, seeds)
         write_csv(out / "crossplay.csv", rows)
         write_csv(out / "crossplay_normalised.csv", normalised_rows(rows, experiment.crossplay_team, seeds))
@@ -240,7 +263,7 @@ def write_csv(path: pathlib.Path, rows: list[dict]) -> None:
 
 def plot(curves: list[dict], random: dict, metric: str, title: str, path: pathlib.Path) -> None:
     fig, ax = plt.subplots(figsize=(6, 4))
-    for algo in ALGOS:
+    for algo in dict.fromkeys(r["algo"] for r in curves):
         rows = [r for r in curves if r["algo"] == algo]
         steps = sorted({r["timesteps"] for r in rows})
         values = np.array([[r[metric] for r in rows if r["timesteps"] == s] for s in steps], dtype=float)
@@ -265,6 +288,7 @@ def main() -> None:
     parser.add_argument("--eval-every", type=int, default=10_000)
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/reproduce"))
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--algos", nargs="+", choices=list(ALGOS), default=list(ALGOS), help="default: both")
     parser.add_argument(
         "--preset", choices=["fast", "paper"], default="fast", help="fast: an update every 4 steps; paper: every 100"
     )
@@ -279,7 +303,8 @@ def main() -> None:
     if args.preset == "paper":
         experiment = Experiment(**{**vars(experiment), "hyperparams": paper_hyperparams(experiment)})
         name += "_paper"
-    run(name, experiment, args.seeds, args.timesteps or experiment.timesteps, args.eval_every, args.out / name)
+    timesteps = args.timesteps or experiment.timesteps
+    run(name, experiment, args.seeds, timesteps, args.eval_every, args.out / name, args.algos)
 
 
 if __name__ == "__main__":

@@ -34,9 +34,17 @@ ENV_ID = "sb3_maddpg/SimpleSpeakerListener-v0"
 PROBE_STEP = 20
 
 
-def listener_action(force: np.ndarray) -> np.ndarray:
-    """mpe2's continuous move ``(a2 - a1, a4 - a3)`` for a force in ``[-1, 1]^2``."""
-    return np.array([0.5, 0.5 - force[0] / 2, 0.5 + force[0] / 2, 0.5 - force[1] / 2, 0.5 + force[1] / 2])
+def listener_action(force: np.ndarray, simplex: bool = False) -> np.ndarray:
+    """mpe2's continuous move ``(a2 - a1, a4 - a3)`` for a force in ``[-1, 1]^2``.
+
+    :param simplex: as a probability vector (``simplex_actions``): the force's mass on the moves,
+        the rest on the no-op; a force beyond ``|fx| + |fy| = 1`` is scaled back to that edge
+    """
+    if not simplex:
+        return np.array([0.5, 0.5 - force[0] / 2, 0.5 + force[0] / 2, 0.5 - force[1] / 2, 0.5 + force[1] / 2])
+    force = force / max(1.0, float(np.abs(force).sum()))
+    moves = np.array([-force[0], force[0], -force[1], force[1]]).clip(min=0.0)
+    return np.array([1.0 - moves.sum(), *moves])
 
 
 def listener_force(action: np.ndarray) -> np.ndarray:
@@ -60,6 +68,7 @@ def probe(model, episode_seed: int) -> None:
         action, _ = model.predict(obs, deterministic=True)
         obs, *_ = env.step(action)
     action, _ = model.predict(obs, deterministic=True)
+    simplex = model.policy.simplex_actions
     goal = int(np.argmax(obs[0][:3]))  # the speaker sees the target's colour, brightest in its own channel
     landmarks = obs[1][2:8].reshape(3, 2)
     to_target = landmarks[goal]
@@ -71,7 +80,7 @@ def probe(model, episode_seed: int) -> None:
     print(f"  policy's action (force {force}): Q speaker {q[0]:+.3f}, listener {q[1]:+.3f}")
     for size in (0.5, 1.0):
         pushed = action.copy()
-        pushed[1] = listener_action(size * to_target / distance)
+        pushed[1] = listener_action(size * to_target / distance, simplex)
         q = q_values(model, obs, pushed)
         print(f"  force {size:.1f} towards the target:{'':10} Q speaker {q[0]:+.3f}, listener {q[1]:+.3f}")
     for moved in (0.5, 0.9, 1.0):
@@ -84,7 +93,7 @@ def probe(model, episode_seed: int) -> None:
     at_target = shifted  # moved 100 %: on the target, at rest
     action, _ = model.predict(at_target, deterministic=True)
     still = action.copy()
-    still[1] = listener_action(np.zeros(2))
+    still[1] = listener_action(np.zeros(2), simplex)
     q_policy, q_still = q_values(model, at_target, action), q_values(model, at_target, still)
     print(
         f"  on the target at rest: Q of the policy's force (speaker {q_policy[0]:+.3f}, listener {q_policy[1]:+.3f}), "

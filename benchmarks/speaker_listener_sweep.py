@@ -1,7 +1,7 @@
 """Speaker-listener under changed hyperparameters: where the listener ends, at four checkpoints.
 
-Trains MADDPG (or IDDPG) in the fast preset with the given overrides (JSON; ``policy_kwargs``
-is merged into the preset's), and after each quarter of ``--timesteps`` evaluates 200
+Trains MADDPG (or IDDPG) in the fast preset (or ``--preset paper``) with the given overrides
+(JSON; ``policy_kwargs`` is merged into the preset's), and after each quarter of ``--timesteps`` evaluates 200
 deterministic episodes (the same start states for every run) and prints one JSON line: the final
 distance (mean and the 10/25/50/75/90 % quantiles), the on-target, touch and nearest-landmark
 rates, the distance over the episodes where the target is the nearest landmark, and the CPU
@@ -10,6 +10,8 @@ seconds so far.
     python benchmarks/speaker_listener_sweep.py fast 160000 '{}'
     python benchmarks/speaker_listener_sweep.py td3 160000 \\
         '{"policy_kwargs": {"n_critics": 2}, "target_policy_noise": 0.2, "policy_delay": 2}'
+    python benchmarks/speaker_listener_sweep.py paper_simplex 625000 \
+        '{"policy_kwargs": {"simplex_actions": true}}' --preset paper
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import torch as th
 import sb3_maddpg  # noqa: F401
 from sb3_maddpg import IDDPG, MADDPG
 from sb3_maddpg.common.evaluation import evaluate_agents
-from sb3_maddpg.zoo.presets import FAST_HYPERPARAMS
+from sb3_maddpg.zoo.presets import FAST_HYPERPARAMS, PAPER_HYPERPARAMS
 
 ENV_ID = "sb3_maddpg/SimpleSpeakerListener-v0"
 
@@ -40,6 +42,7 @@ def report(name: str, model, timesteps: int, cpu_start: float) -> dict:
         "cpu_s": round(time.process_time() - cpu_start),
         "dist": round(float(distance.mean()), 3),
         "touched": result.mean("target_touched"),
+        "touched_ever": result.mean("target_touched_ever"),
         "reached": result.mean("target_reached"),
         "nearest": result.mean("target_nearest"),
         "dist_when_nearest": round(float(distance[nearest].mean()), 3) if nearest.any() else None,
@@ -51,15 +54,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("name", help="a label for the printed lines (and the saved model's file name)")
     parser.add_argument("timesteps", type=int)
-    parser.add_argument("overrides", type=json.loads, help="JSON keyword arguments over the fast preset")
+    parser.add_argument("overrides", type=json.loads, help="JSON keyword arguments over the preset")
+    parser.add_argument("--preset", choices=["fast", "paper"], default="fast")
     parser.add_argument("--iddpg", action="store_true", help="train IDDPG instead of MADDPG")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/speaker_listener_sweep"))
     args = parser.parse_args()
     th.set_num_threads(1)
     overrides = dict(args.overrides)
-    policy_kwargs = {**FAST_HYPERPARAMS.get("policy_kwargs", {}), **overrides.pop("policy_kwargs", {})}
-    hyperparams = {**FAST_HYPERPARAMS, **overrides, "policy_kwargs": policy_kwargs}
+    preset = PAPER_HYPERPARAMS if args.preset == "paper" else FAST_HYPERPARAMS
+    policy_kwargs = {**preset.get("policy_kwargs", {}), **overrides.pop("policy_kwargs", {})}
+    hyperparams = {**preset, **overrides, "policy_kwargs": policy_kwargs}
     algo = IDDPG if args.iddpg else MADDPG
     model = algo("MlpPolicy", gym.make(ENV_ID), seed=args.seed, **hyperparams)
     cpu_start, done = time.process_time(), 0

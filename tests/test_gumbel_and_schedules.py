@@ -182,3 +182,19 @@ def test_maddpg_anneals_logs_and_saves_the_new_estimators(tmp_path, estimator):
     model.save(tmp_path / "m")
     loaded = MADDPG.load(tmp_path / "m")
     assert loaded.gumbel_estimator == estimator and loaded.gumbel_estimator_kwargs == options
+
+
+def test_a_learning_rate_string_is_a_schedule_that_reaches_the_optimizers(tmp_path):
+    from conftest import SPREAD
+
+    from sb3_maddpg import MADDPG
+
+    model = MADDPG("MlpPolicy", SPREAD, learning_rate="lin_1e-2_1e-3", learning_starts=50, batch_size=16, seed=0)
+    assert model.lr_schedule(1.0) == pytest.approx(1e-2) and model.lr_schedule(0.0) == pytest.approx(1e-3)
+    model.learn(200)
+    lr = model.actor.optimizer.param_groups[0]["lr"]
+    assert lr == pytest.approx(1e-3, rel=0.2)  # the end of training: 1e-2 decayed to 1e-3
+    model.save(tmp_path / "model.zip")
+    assert MADDPG.load(tmp_path / "model.zip").lr_schedule(0.0) == pytest.approx(1e-3)
+    with pytest.raises(ValueError, match="Cannot read the schedule"):
+        MADDPG("MlpPolicy", SPREAD, learning_rate="fast")

@@ -9,6 +9,7 @@ into each agent's ``infos[agent]["metrics"]``.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, ClassVar
@@ -35,20 +36,23 @@ class MetricTracker(ABC):
 
     A subclass measures the values of one state in :meth:`measure`; the tracker adds the
     episode aggregates: for each ``step_name -> episode_name`` in :attr:`totals`, the sum of
-    ``step_name`` over the steps so far, and in :attr:`means`, its mean. Rewards are
-    computed on the state after each step, so the aggregates run over those states (the
-    initial state is not counted). At reset no step has run: totals are 0 and means show
-    the initial state's value.
+    ``step_name`` over the steps so far, in :attr:`means`, its mean, and in :attr:`maxima`,
+    its maximum. Rewards are computed on the state after each step, so the aggregates run over
+    those states (the initial state is not counted). At reset no step has run: totals are 0,
+    and means and maxima show the initial state's value.
     """
 
     #: step value -> name of its running sum over the episode
     totals: ClassVar[Mapping[str, str]] = {}
     #: step value -> name of its running mean over the episode
     means: ClassVar[Mapping[str, str]] = {}
+    #: step value -> name of its running maximum over the episode
+    maxima: ClassVar[Mapping[str, str]] = {}
 
     def __init__(self) -> None:
         self._steps = 0
         self._sums: dict[str, float] = {}
+        self._maxima: dict[str, float] = {}
 
     @abstractmethod
     def measure(self, world: Any) -> dict[str, float]:
@@ -58,6 +62,7 @@ class MetricTracker(ABC):
         """Start a new episode; return the metrics of the initial state."""
         self._steps = 0
         self._sums = dict.fromkeys({**self.totals, **self.means}, 0.0)
+        self._maxima = dict.fromkeys(self.maxima, -math.inf)
         return self._report(self.measure(world))
 
     def update(self, world: Any) -> dict[str, float]:
@@ -66,6 +71,8 @@ class MetricTracker(ABC):
         self._steps += 1
         for key in self._sums:
             self._sums[key] += float(values[key])
+        for key in self._maxima:
+            self._maxima[key] = max(self._maxima[key], float(values[key]))
         return self._report(values)
 
     def _report(self, values: Mapping[str, float]) -> dict[str, float]:
@@ -74,6 +81,8 @@ class MetricTracker(ABC):
             report[name] = self._sums[key]
         for key, name in self.means.items():
             report[name] = self._sums[key] / self._steps if self._steps else report[key]
+        for key, name in self.maxima.items():
+            report[name] = self._maxima[key] if self._steps else report[key]
         return report
 
 

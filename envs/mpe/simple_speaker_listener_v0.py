@@ -18,12 +18,15 @@ Metrics in ``infos[agent]["metrics"]``:
   the listener's centre is on the landmark; else 0.0;
 - ``target_touched``: 1.0 when the listener's disc touches the target's (``target_distance`` below
   the sum of their sizes, 0.075 + 0.04, the contact of the collision and touch metrics), else 0.0;
+- ``target_touched_ever``: 1.0 once ``target_touched`` has been 1.0 after some step of the episode
+  so far (the listener got to the target, whether or not it stayed), else 0.0;
 - ``target_nearest``: 1.0 when the target is the landmark nearest the listener, else 0.0: the
   listener went the way the message said (a third of the episodes, about, for a listener that
   ignores it).
 
 The paper does not define its "reaches target"; on the last step ``target_reached`` and
-``target_touched`` are the strict and the contact reading of its success.
+``target_touched`` are the strict and the contact reading of its success, and
+``target_touched_ever`` the reading "got there at some point".
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ class SpeakerListenerMetrics(MetricTracker):
     """Distance of the listener to the target landmark, whether it is on it, touches it, or is nearest it."""
 
     means: ClassVar[dict[str, str]] = {"target_distance": "target_distance_mean"}
+    maxima: ClassVar[dict[str, str]] = {"target_touched": "target_touched_ever"}
 
     def measure(self, world: Any) -> dict[str, float]:
         speaker = world.agents[0]

@@ -41,7 +41,8 @@ class MADDPG(OffPolicyAlgorithm):
 
     :param policy: the policy model (``"MlpPolicy"``)
     :param env: the joint env (or its registered id)
-    :param learning_rate: learning rate of actors and critics (a float or a schedule)
+    :param learning_rate: learning rate of actors and critics: a float, a schedule of the remaining
+        progress, or a string such as ``"lin_1e-2_1e-3"`` (as ``gumbel_temperature``)
     :param buffer_size: replay buffer size (transitions)
     :param learning_starts: env steps of uniform random actions before learning starts
     :param batch_size: minibatch size of each update
@@ -50,11 +51,12 @@ class MADDPG(OffPolicyAlgorithm):
     :param train_freq: update every ``train_freq`` steps, or a tuple ``(n, "step"|"episode")``
     :param gradient_steps: gradient steps per update (``-1``: as many as env steps collected)
     :param exploration_noise: the std (scalar, in the [-1, 1] action scale) of the exploration
-        noise for continuous actions; ignored for discrete actions, which explore by sampling
+        noise for continuous actions; ignored for discrete and simplex actions
+        (``policy_kwargs=dict(simplex_actions=True)``), which explore by Gumbel sampling
     :param noise_type: ``"normal"`` or ``"ornstein-uhlenbeck"``
     :param action_noise: an explicit SB3 action noise, shaped like the joint action
         (overrides ``exploration_noise``)
-    :param gumbel_estimator: discrete actions: ``"soft"`` (the paper), ``"straight_through"``,
+    :param gumbel_estimator: discrete and simplex actions: ``"soft"`` (the paper), ``"straight_through"``,
         ``"gumbel_rao"`` or ``"gapped_straight_through"`` (see :mod:`~sb3_maddpg.common.gumbel`)
     :param gumbel_temperature: the Gumbel-softmax temperature: a float, a schedule of the
         remaining progress, or a string such as ``"lin_1.0_0.5"`` or ``"exp_1.0_0.5"`` (see
@@ -79,8 +81,9 @@ class MADDPG(OffPolicyAlgorithm):
     :param infer_policies: each agent fits models of the other agents' policies from their
         actions, and its critic's target uses those models instead of the true target policies
     :param inference_entropy_weight: ``lambda``, the entropy bonus of the inferred-policy fit
-    :param target_policy_noise: TD3's target policy smoothing for continuous actions: the std of
-        the Gaussian noise added to the target actions in the critics' target (0: none, the paper)
+    :param target_policy_noise: TD3's target policy smoothing for ``tanh`` actions: the std of
+        the Gaussian noise added to the target actions in the critics' target (0: none, the paper;
+        discrete and simplex target actions are Gumbel samples already)
     :param target_noise_clip: the bound of that noise's absolute value
     :param policy_delay: update the actors and the target networks once every ``policy_delay``
         critic updates (TD3's delayed policy updates; 1: every update, the paper)
@@ -94,7 +97,7 @@ class MADDPG(OffPolicyAlgorithm):
         self,
         policy: str | type[MADDPGPolicy],
         env: GymEnv | str,
-        learning_rate: float | Schedule = 1e-3,
+        learning_rate: float | str | Schedule = 1e-3,
         buffer_size: int = 1_000_000,
         learning_starts: int = 1000,
         batch_size: int = 256,
@@ -128,6 +131,8 @@ class MADDPG(OffPolicyAlgorithm):
         policy_delay: int = 1,
         _init_setup_model: bool = True,
     ) -> None:
+        if isinstance(learning_rate, str):
+            learning_rate = make_schedule(learning_rate)
         super().__init__(
             policy,
             env,
@@ -224,8 +229,8 @@ class MADDPG(OffPolicyAlgorithm):
             self.buffer_size = full_size
         self._create_aliases()
         self.temperature_schedule = make_schedule(self.gumbel_temperature)
-        self.temperature = self.temperature_schedule(1.0)
-        if self.action_noise is None and isinstance(self.action_space, spaces.Box) and self.exploration_noise > 0:
+        self.temperature = self.policy.temperature = self.temperature_schedule(1.0)
+        if self.action_noise is None and self.policy.gaussian_exploration and self.exploration_noise > 0:
             shape, sigma = self.action_space.shape, self.exploration_noise
             noise_class = NormalActionNoise if self.noise_type == "normal" else OrnsteinUhlenbeckActionNoise
             self.action_noise = noise_class(np.zeros(shape, np.float32), sigma * np.ones(shape, np.float32))
@@ -282,7 +287,7 @@ class MADDPG(OffPolicyAlgorithm):
             with th.no_grad():
                 next_outputs = policy.actor_outputs(self.actor_target, next_features, sub_policies)
                 next_actions = policy.differentiable_actions(next_outputs, **gumbel)
-                if self.target_policy_noise > 0 and not policy.discrete:  # TD3's target policy smoothing
+                if self.target_policy_noise > 0 and policy.gaussian_exploration:  # TD3's target policy smoothing
                     noise = th.randn_like(next_actions) * self.target_policy_noise
                     noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
                     next_actions = (next_actions + noise).clamp(-1.0, 1.0) * policy.act_mask[:, None]
@@ -347,7 +352,7 @@ class MADDPG(OffPolicyAlgorithm):
             self.logger.record("train/actor_loss", actor_losses.mean().item())
             for name, actor_loss in zip(self.agent_spec.names, actor_losses.tolist(), strict=True):
                 self.logger.record(f"train/actor_loss/{name}", actor_loss)
-        if self.agent_spec.discrete:
+        if not self.policy.gaussian_exploration:
             self.logger.record("train/temperature", self.temperature)
 
     def _record_inference(self, losses: th.Tensor, errors: th.Tensor) -> None:
@@ -360,7 +365,7 @@ class MADDPG(OffPolicyAlgorithm):
             self.logger.record(f"train/{error_name}/{name}", error)
 
     def _on_step(self) -> None:
-        self.temperature = self.temperature_schedule(self._current_progress_remaining)
+        self.temperature = self.policy.temperature = self.temperature_schedule(self._current_progress_remaining)
 
     def _setup_learn(
         self,

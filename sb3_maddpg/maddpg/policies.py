@@ -85,6 +85,11 @@ class MADDPGPolicy(BasePolicy):
     :param n_critics: critics per agent (TD3's clipped double-Q, as in MATD3): each agent's critic
         target takes the minimum over its ``n_critics`` target critics, and its actor follows the
         first critic; 1 is the paper's single critic
+    :param simplex_actions: ``Box(0, 1)`` actions as probability vectors, the way the paper's
+        released code acts on MPE's discrete moves: each actor outputs logits, the env receives
+        ``softmax(logits)`` (deterministic) or a Gumbel-softmax sample at the algorithm's
+        temperature (exploration; also the critics' targets and the actor update), and mpe2's
+        continuous actions execute the vector as a mix of forces; ``False``: ``tanh`` outputs
     :param optimizer_class: optimizer class for actors and critics
     :param optimizer_kwargs: extra optimizer arguments
     """
@@ -107,6 +112,7 @@ class MADDPGPolicy(BasePolicy):
         n_sub_policies: int = 1,
         infer_policies: bool = False,
         n_critics: int = 1,
+        simplex_actions: bool = False,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
     ) -> None:
@@ -132,6 +138,9 @@ class MADDPGPolicy(BasePolicy):
         self.n_sub_policies = n_sub_policies
         self.infer_policies = infer_policies
         self.n_critics = n_critics
+        self.simplex_actions = simplex_actions
+        #: The Gumbel-softmax temperature of stochastic simplex actions; the algorithm keeps it current.
+        self.temperature = 1.0
         self._check_options()
         if observation_encoder is not None:
             observation_encoder.requires_grad_(train_encoder)
@@ -162,11 +171,34 @@ class MADDPGPolicy(BasePolicy):
             raise ValueError(f"n_sub_policies must be a positive integer, got {self.n_sub_policies!r}.")
         if int(self.n_critics) != self.n_critics or self.n_critics < 1:
             raise ValueError(f"n_critics must be a positive integer (2: clipped double-Q), got {self.n_critics!r}.")
+        if self.simplex_actions:
+            self._check_simplex_bounds()
         if self.infer_policies and not self.centralised_critic:
             raise ValueError(
                 "infer_policies=True replaces the other agents' policies in a centralised critic's target; "
                 f"{type(self).__name__}'s critics see only their own agent. Use MADDPG for inferred policies."
             )
+
+    def _check_simplex_bounds(self) -> None:
+        if self.discrete or self.infer_policies:
+            what = "Discrete actions (they are sampled one-hot already)" if self.discrete else "infer_policies=True"
+            raise ValueError(
+                f"simplex_actions=True is for Box(0, 1) actions and does not combine with {what}: "
+                "use simplex_actions=False."
+            )
+        for i, (name, dim) in enumerate(zip(self.agent_spec.names, self.agent_spec.act_dims, strict=True)):
+            low, high = self.action_space.low[i, :dim], self.action_space.high[i, :dim]
+            if not ((low == 0).all() and (high == 1).all()):
+                raise ValueError(
+                    f"simplex_actions=True needs every agent's actions in Box(0, 1) (probability vectors, as "
+                    f"mpe2's continuous actions), but {name!r} has bounds [{low.min()}, {high.max()}]. "
+                    "Use simplex_actions=False (tanh actions)."
+                )
+
+    @property
+    def gaussian_exploration(self) -> bool:
+        """Whether the actions are ``tanh`` outputs, explored (and smoothed) with Gaussian noise."""
+        return not (self.discrete or self.simplex_actions)
 
     @classmethod
     def critic_uses_state(cls, agent_spec: AgentSpec, critic_input: str = "auto") -> bool:
@@ -267,6 +299,7 @@ class MADDPGPolicy(BasePolicy):
             n_sub_policies=self.n_sub_policies,
             infer_policies=self.infer_policies,
             n_critics=self.n_critics,
+            simplex_actions=self.simplex_actions,
             optimizer_class=self.optimizer_class,
             optimizer_kwargs=self.optimizer_kwargs,
         )
@@ -319,10 +352,13 @@ class MADDPGPolicy(BasePolicy):
 
         :param estimator_options: the discrete estimator's options (``n_samples``, ``gap``)
         """
-        if self.discrete:
-            logits = outputs.masked_fill(~self.act_mask[:, None], MASKED_LOGIT)
-            return sample_gumbel_softmax(logits, temperature, estimator, **estimator_options)
-        return th.tanh(outputs) * self.act_mask[:, None]
+        mask = self.act_mask[:, None]
+        if self.discrete or self.simplex_actions:
+            logits = outputs.masked_fill(~mask, MASKED_LOGIT)
+            sample = sample_gumbel_softmax(logits, temperature, estimator, **estimator_options)
+            # Simplex actions live in the buffer's [-1, 1] scale, like tanh actions.
+            return sample if self.discrete else (2.0 * sample - 1.0) * mask
+        return th.tanh(outputs) * mask
 
     def buffer_actions(self, actions: th.Tensor) -> th.Tensor:
         """Replay-buffer actions to the critic's encoding ``(B, N, act_dim)``: one-hot or masked [-1, 1]."""
@@ -501,11 +537,15 @@ class MADDPGPolicy(BasePolicy):
                     "set one row per observation, or a single row for all."
                 )
         outputs = self.actor_outputs(self.actor, features, sub_policies).transpose(0, 1)
-        if not self.discrete:
+        if self.gaussian_exploration:
             # Exploration noise is added by the algorithm, as in SB3's TD3.
             return th.tanh(outputs) * self.act_mask
         logits = outputs.masked_fill(~self.act_mask, MASKED_LOGIT)
-        return logits.argmax(dim=-1) if deterministic else sample_categorical(logits)
+        if self.discrete:
+            return logits.argmax(dim=-1) if deterministic else sample_categorical(logits)
+        # [-1, 1] scale: SB3's predict maps it back to Box(0, 1)
+        probabilities = logits.softmax(-1) if deterministic else F.gumbel_softmax(logits, tau=self.temperature)
+        return (2.0 * probabilities - 1.0) * self.act_mask
 
     def set_training_mode(self, mode: bool) -> None:
         self.actor.train(mode)

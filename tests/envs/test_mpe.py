@@ -315,13 +315,20 @@ def test_speaker_listener_metrics_by_hand():
     metrics = env.tracker.update(world)
     assert metrics["target_distance_mean"] == pytest.approx((0.05 + 0.1) / 2) and metrics["target_touched"] == 1.0
     place(listener, (0.5, -0.38))  # 0.12 > 0.115
-    assert env.tracker.update(world)["target_touched"] == 0.0
+    metrics = env.tracker.update(world)
+    assert metrics["target_touched"] == 0.0 and metrics["target_touched_ever"] == 1.0  # it got there earlier
     others = [landmark for landmark in world.landmarks if landmark is not target]
     place(others[0], (0.5, -0.2))
     place(others[1], (-0.5, 0.5))
     assert env.tracker.update(world)["target_nearest"] == 1.0  # 0.12 from the target, 0.18 from the next
     place(listener, (0.5, -0.3))  # 0.2 from the target, 0.1 from the other
     assert env.tracker.update(world)["target_nearest"] == 0.0
+    place(listener, (0.5, 0.0))
+    metrics = env.tracker.reset(world)  # a new episode starting away from the target
+    assert metrics["target_touched_ever"] == 0.0
+    assert env.tracker.update(world)["target_touched_ever"] == 0.0
+    place(listener, (0.5, -0.45))
+    assert env.tracker.update(world)["target_touched_ever"] == 1.0
 
 
 def test_spread_metrics_by_hand():
