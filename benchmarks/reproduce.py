@@ -3,6 +3,10 @@
     python benchmarks/reproduce.py speaker_listener --seeds 0 1 2 --timesteps 300000
     python benchmarks/reproduce.py speaker_listener --preset paper --seeds 0 --timesteps 625000
     python benchmarks/reproduce.py --list
+    python benchmarks/reproduce.py speaker_listener --merge results/a/speaker_listener results/b/speaker_listener
+
+``--merge`` joins the CSVs of runs made in separate processes (one seed each, say) into one
+``--out/<experiment>/`` and redraws the plots over all their seeds.
 
 Each run trains MADDPG and IDDPG with the same seeds, budget and hyperparameters, evaluates
 the paper's metrics every ``--eval-every`` steps (20 episodes) and at the end (100 episodes,
@@ -82,6 +86,11 @@ EXPERIMENTS = {
         "sb3_maddpg/SimpleSpeakerListener-v0",
         SPEAKER_LISTENER_METRICS,
         hyperparams=dict(FAST, **TD3_OPTIONS),
+    ),
+    "speaker_listener_td3_wide": Experiment(
+        "sb3_maddpg/SimpleSpeakerListener-v0",
+        SPEAKER_LISTENER_METRICS,
+        hyperparams={**FAST, **TD3_OPTIONS, "policy_kwargs": {**TD3_OPTIONS["policy_kwargs"], "net_arch": [128, 128]}},
     ),
     # The paper's released code acts on MPE's moves with the soft Gumbel-softmax vector, a mix of forces.
     "speaker_listener_simplex": Experiment(
@@ -279,6 +288,39 @@ def plot(curves: list[dict], random: dict, metric: str, title: str, path: pathli
     plt.close(fig)
 
 
+def read_csv(path: pathlib.Path) -> list[dict]:
+    """A CSV written by :func:`write_csv`, numbers as ints or floats (``algo`` stays a string)."""
+
+    def number(value: str) -> int | float | str:
+        if value.lstrip("-").isdigit():
+            return int(value)
+        return float(value) if value else value
+
+    with path.open(newline="") as f:
+        return [{k: v if k == "algo" else number(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def merge(name: str, experiment: Experiment, runs: list[pathlib.Path], out: pathlib.Path) -> None:
+    """Join the ``final.csv`` and ``curves.csv`` of several runs of one experiment and redraw its plots."""
+    finals, curves, random = [], [], None
+    for run_dir in runs:
+        for row in read_csv(run_dir / "final.csv"):
+            if row["algo"] == "random":
+                random = random or row
+            else:
+                finals.append(row)
+        curves += read_csv(run_dir / "curves.csv")
+    keys = [(row["algo"], row["seed"]) for row in finals]
+    if len(set(keys)) != len(keys):
+        raise ValueError(f"The runs to merge repeat an (algorithm, seed) pair: {sorted(keys)}.")
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv(out / "final.csv", [*finals, *([random] if random else [])])
+    write_csv(out / "curves.csv", curves)
+    for metric in [m for m in experiment.metrics if all(m in row for row in curves)]:  # older runs lack new ones
+        title = f"{name}: {experiment.env_id} {experiment.env_kwargs or ''}"
+        plot(curves, random or {}, metric, title, out / f"{metric}.png")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("experiment", nargs="?", choices=sorted(EXPERIMENTS))
@@ -288,6 +330,7 @@ def main() -> None:
     parser.add_argument("--eval-every", type=int, default=10_000)
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/reproduce"))
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--merge", type=pathlib.Path, nargs="+", help="run folders to join (see above)")
     parser.add_argument("--algos", nargs="+", choices=list(ALGOS), default=list(ALGOS), help="default: both")
     parser.add_argument(
         "--preset", choices=["fast", "paper"], default="fast", help="fast: an update every 4 steps; paper: every 100"
@@ -303,6 +346,9 @@ def main() -> None:
     if args.preset == "paper":
         experiment = Experiment(**{**vars(experiment), "hyperparams": paper_hyperparams(experiment)})
         name += "_paper"
+    if args.merge:
+        merge(name, experiment, args.merge, args.out / name)
+        return
     timesteps = args.timesteps or experiment.timesteps
     run(name, experiment, args.seeds, timesteps, args.eval_every, args.out / name, args.algos)
 

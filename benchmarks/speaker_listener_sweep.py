@@ -24,6 +24,7 @@ import time
 import gymnasium as gym
 import numpy as np
 import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
 
 import sb3_maddpg  # noqa: F401
 from sb3_maddpg import IDDPG, MADDPG
@@ -50,6 +51,19 @@ def report(name: str, model, timesteps: int, cpu_start: float) -> dict:
     }
 
 
+class CheckpointReports(BaseCallback):
+    """Prints :func:`report` at each checkpoint of one ``learn`` call (so schedules run over the whole budget)."""
+
+    def __init__(self, name: str, checkpoints: set[int], cpu_start: float) -> None:
+        super().__init__()
+        self.name, self.checkpoints, self.cpu_start = name, checkpoints, cpu_start
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps in self.checkpoints:
+            print(json.dumps(report(self.name, self.model, self.num_timesteps, self.cpu_start)), flush=True)
+        return True
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("name", help="a label for the printed lines (and the saved model's file name)")
@@ -67,11 +81,8 @@ def main() -> None:
     hyperparams = {**preset, **overrides, "policy_kwargs": policy_kwargs}
     algo = IDDPG if args.iddpg else MADDPG
     model = algo("MlpPolicy", gym.make(ENV_ID), seed=args.seed, **hyperparams)
-    cpu_start, done = time.process_time(), 0
-    for checkpoint in sorted({args.timesteps * k // 4 for k in (1, 2, 3, 4)}):
-        model.learn(checkpoint - done, reset_num_timesteps=done == 0)
-        done = checkpoint
-        print(json.dumps(report(args.name, model, done, cpu_start)), flush=True)
+    checkpoints = {args.timesteps * k // 4 for k in (1, 2, 3, 4)}
+    model.learn(args.timesteps, callback=CheckpointReports(args.name, checkpoints, time.process_time()))
     args.out.mkdir(parents=True, exist_ok=True)
     model.save(args.out / f"{args.name}.zip")
 

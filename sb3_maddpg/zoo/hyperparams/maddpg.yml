@@ -52,12 +52,13 @@ sb3_maddpg/SimplePush-v0: &mpe
   policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.ReLU)"
 
 # Cooperative communication: TD3's remedies for the critics' overestimate (twin critics with
-# clipped double-Q, target policy smoothing, delayed actor updates) brought the listener closer
-# to its target on both seeds tried, 200,000 steps each (docs/results.rst, speaker-listener).
-# The values of sb3_maddpg.zoo.presets.TD3_OPTIONS (a test keeps them equal).
+# clipped double-Q, target policy smoothing, delayed actor updates) and 2 x 128 networks brought
+# the listener to 0.125 from its target on average, on both seeds tried, 300,000 steps each
+# (docs/results.rst, speaker-listener; the paper: 0.133 after 625,000 steps).
+# The options are sb3_maddpg.zoo.presets.TD3_OPTIONS (a test keeps them equal).
 sb3_maddpg/SimpleSpeakerListener-v0:
   <<: *mpe
-  policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.ReLU, n_critics=2)"
+  policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU, n_critics=2)"
   target_policy_noise: 0.2
   target_noise_clip: 0.5
   policy_delay: 2
