@@ -92,6 +92,16 @@ EXPERIMENTS = {
         SPEAKER_LISTENER_METRICS,
         hyperparams={**FAST, **TD3_OPTIONS, "policy_kwargs": {**TD3_OPTIONS["policy_kwargs"], "net_arch": [128, 128]}},
     ),
+    # Twin critics and delayed actors on the authors' relaxed moves (target smoothing does not apply to them).
+    "speaker_listener_simplex_td3_wide": Experiment(
+        "sb3_maddpg/SimpleSpeakerListener-v0",
+        SPEAKER_LISTENER_METRICS,
+        hyperparams={
+            **FAST,
+            "policy_delay": TD3_OPTIONS["policy_delay"],
+            "policy_kwargs": {**TD3_OPTIONS["policy_kwargs"], "net_arch": [128, 128], "simplex_actions": True},
+        },
+    ),
     # The paper's released code acts on MPE's moves with the soft Gumbel-softmax vector, a mix of forces.
     "speaker_listener_simplex": Experiment(
         "sb3_maddpg/SimpleSpeakerListener-v0",

@@ -97,11 +97,13 @@ def test_simplex_actions_ignore_target_policy_smoothing():
     assert smoothed == reference.logger.name_to_value["train/critic_loss"]
 
 
-def test_save_and_load_keep_simplex_actions(tmp_path):
-    model = MADDPG("MlpPolicy", SPEAKER_LISTENER, **SIMPLEX, **FAST).learn(100)
+def test_save_and_load_keep_simplex_actions_and_the_temperature(tmp_path):
+    model = MADDPG("MlpPolicy", SPEAKER_LISTENER, **SIMPLEX, **FAST, gumbel_temperature="lin_1.0_0.2").learn(100)
     model.save(tmp_path / "model.zip")
     loaded = MADDPG.load(tmp_path / "model.zip")
     assert loaded.policy.simplex_actions
+    loaded.predict(model.env.reset(), deterministic=False)
+    assert loaded.policy.temperature == pytest.approx(model.temperature) and model.temperature < 0.3
     obs = model.env.reset()
     np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
 

@@ -63,13 +63,18 @@ def test_paper_entry_equals_the_python_preset(algo):
     assert paper == presets.PAPER_HYPERPARAMS
 
 
-def test_speaker_listener_entry_is_the_fast_preset_with_the_td3_options():
+def test_speaker_listener_entry_is_the_fast_preset_with_relaxed_moves_twin_critics_and_delay():
+    """The settings of ``reproduce.py speaker_listener_simplex_td3_wide`` (docs/results.rst)."""
     entry = read_yaml("maddpg")["sb3_maddpg/SimpleSpeakerListener-v0"]
     policy_kwargs = eval(entry.pop("policy_kwargs"), {"nn": nn})
-    assert policy_kwargs.pop("n_critics") == presets.TD3_OPTIONS["policy_kwargs"]["n_critics"]
-    assert policy_kwargs == {"net_arch": [128, 128], "activation_fn": nn.ReLU}  # reproduce.py speaker_listener_td3_wide
-    options = {k: v for k, v in presets.TD3_OPTIONS.items() if k != "policy_kwargs"}
-    assert {k: entry[k] for k in options} == options
+    assert policy_kwargs == {
+        "net_arch": [128, 128],
+        "activation_fn": nn.ReLU,
+        "n_critics": presets.TD3_OPTIONS["policy_kwargs"]["n_critics"],
+        "simplex_actions": True,
+    }
+    assert entry["policy_delay"] == presets.TD3_OPTIONS["policy_delay"]
+    assert "target_policy_noise" not in entry  # it does not apply to simplex actions
     assert {k: entry[k] for k in presets.FAST_HYPERPARAMS} == presets.FAST_HYPERPARAMS
 
 

@@ -229,7 +229,8 @@ class MADDPG(OffPolicyAlgorithm):
             self.buffer_size = full_size
         self._create_aliases()
         self.temperature_schedule = make_schedule(self.gumbel_temperature)
-        self.temperature = self.policy.temperature = self.temperature_schedule(1.0)
+        if "temperature" not in vars(self):  # a loaded model keeps the temperature it was saved with
+            self.temperature = self.temperature_schedule(1.0)
         if self.action_noise is None and self.policy.gaussian_exploration and self.exploration_noise > 0:
             shape, sigma = self.action_space.shape, self.exploration_noise
             noise_class = NormalActionNoise if self.noise_type == "normal" else OrnsteinUhlenbeckActionNoise
@@ -365,7 +366,7 @@ class MADDPG(OffPolicyAlgorithm):
             self.logger.record(f"train/{error_name}/{name}", error)
 
     def _on_step(self) -> None:
-        self.temperature = self.policy.temperature = self.temperature_schedule(self._current_progress_remaining)
+        self.temperature = self.temperature_schedule(self._current_progress_remaining)
 
     def _setup_learn(
         self,
@@ -493,6 +494,7 @@ class MADDPG(OffPolicyAlgorithm):
             self.policy.sub_policy_indices = th.as_tensor(indices, device=self.policy.device)
         elif sub_policies is not None:
             raise ValueError("sub_policies needs a policy ensemble: create the model with n_sub_policies > 1.")
+        self.policy.temperature = self.temperature  # simplex actions sample at the current (or loaded) temperature
         return super().predict(observation, state, episode_start, deterministic)
 
     def _sample_action(self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1):

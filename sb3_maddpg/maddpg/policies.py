@@ -139,7 +139,7 @@ class MADDPGPolicy(BasePolicy):
         self.infer_policies = infer_policies
         self.n_critics = n_critics
         self.simplex_actions = simplex_actions
-        #: The Gumbel-softmax temperature of stochastic simplex actions; the algorithm keeps it current.
+        #: The Gumbel-softmax temperature of stochastic simplex actions; the algorithm's predict sets it.
         self.temperature = 1.0
         self._check_options()
         if observation_encoder is not None:

@@ -51,16 +51,16 @@ sb3_maddpg/SimplePush-v0: &mpe
   actor_reg: !!float 1e-3
   policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.ReLU)"
 
-# Cooperative communication: TD3's remedies for the critics' overestimate (twin critics with
-# clipped double-Q, target policy smoothing, delayed actor updates) and 2 x 128 networks brought
-# the listener to 0.125 from its target on average, on both seeds tried, 300,000 steps each
-# (docs/results.rst, speaker-listener; the paper: 0.133 after 625,000 steps).
-# The options are sb3_maddpg.zoo.presets.TD3_OPTIONS (a test keeps them equal).
+# Cooperative communication: the authors' relaxed moves (simplex_actions: the env receives the
+# Gumbel-softmax probability vector; exploration is that sampling, so exploration_noise does not
+# apply), two of TD3's remedies for the critics' overestimate (twin critics with clipped
+# double-Q, delayed actor updates; target smoothing does not apply to simplex actions) and
+# 2 x 128 networks: after 160,000 steps the listener ended 0.082 from the target on average and
+# touched it at the end of 78 % of the episodes, on two seeds (docs/results.rst, speaker-listener;
+# benchmarks/reproduce.py speaker_listener_simplex_td3_wide).
 sb3_maddpg/SimpleSpeakerListener-v0:
   <<: *mpe
-  policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU, n_critics=2)"
-  target_policy_noise: 0.2
-  target_noise_clip: 0.5
+  policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU, n_critics=2, simplex_actions=True)"
   policy_delay: 2
 
 # The paper's navigation and predator-prey runs used 128 units.
