@@ -80,6 +80,9 @@ SPEAKER_LISTENER_METRICS = [
     "return",
 ]
 
+#: The twin critics of TD3_OPTIONS in 2 x 128 networks.
+WIDE_TWIN_CRITICS = {**TD3_OPTIONS["policy_kwargs"], "net_arch": [128, 128]}
+
 EXPERIMENTS = {
     "speaker_listener": Experiment("sb3_maddpg/SimpleSpeakerListener-v0", SPEAKER_LISTENER_METRICS),
     "speaker_listener_td3": Experiment(
@@ -90,7 +93,7 @@ EXPERIMENTS = {
     "speaker_listener_td3_wide": Experiment(
         "sb3_maddpg/SimpleSpeakerListener-v0",
         SPEAKER_LISTENER_METRICS,
-        hyperparams={**FAST, **TD3_OPTIONS, "policy_kwargs": {**TD3_OPTIONS["policy_kwargs"], "net_arch": [128, 128]}},
+        hyperparams={**FAST, **TD3_OPTIONS, "policy_kwargs": WIDE_TWIN_CRITICS},
     ),
     # Twin critics and delayed actors on the authors' relaxed moves (target smoothing does not apply to them).
     "speaker_listener_simplex_td3_wide": Experiment(
@@ -99,7 +102,7 @@ EXPERIMENTS = {
         hyperparams={
             **FAST,
             "policy_delay": TD3_OPTIONS["policy_delay"],
-            "policy_kwargs": {**TD3_OPTIONS["policy_kwargs"], "net_arch": [128, 128], "simplex_actions": True},
+            "policy_kwargs": {**WIDE_TWIN_CRITICS, "simplex_actions": True},
         },
     ),
     # The paper's released code acts on MPE's moves with the soft Gumbel-softmax vector, a mix of forces.
@@ -196,12 +199,7 @@ def run(
         rows = crossplay(models, make_env, experiment.crossplay_team, seeds)
         write_csv(out / "crossplay.csv", rows)
         write_csv(out / "crossplay_normalised.csv", normalised_rows(rows, experiment.crossplay_team, seeds))
-    write_csv(out / "final.csv", finals)
-    write_csv(out / "curves.csv", curves)
-    for metric in experiment.metrics:
-        plot(
-            curves, random, metric, f"{name}: {experiment.env_id} {experiment.env_kwargs or ''}", out / f"{metric}.png"
-        )
+    write_results(name, experiment, finals, curves, out)
     return finals
 
 
@@ -324,11 +322,17 @@ def merge(name: str, experiment: Experiment, runs: list[pathlib.Path], out: path
     if len(set(keys)) != len(keys):
         raise ValueError(f"The runs to merge repeat an (algorithm, seed) pair: {sorted(keys)}.")
     out.mkdir(parents=True, exist_ok=True)
-    write_csv(out / "final.csv", [*finals, *([random] if random else [])])
+    write_results(name, experiment, [*finals, *([random] if random else [])], curves, out)
+
+
+def write_results(name: str, experiment: Experiment, finals: list[dict], curves: list[dict], out: pathlib.Path) -> None:
+    """``final.csv``, ``curves.csv`` and a plot per metric the curves have (runs older than a metric lack it)."""
+    write_csv(out / "final.csv", finals)
     write_csv(out / "curves.csv", curves)
-    for metric in [m for m in experiment.metrics if all(m in row for row in curves)]:  # older runs lack new ones
-        title = f"{name}: {experiment.env_id} {experiment.env_kwargs or ''}"
-        plot(curves, random or {}, metric, title, out / f"{metric}.png")
+    random = next((row for row in finals if row["algo"] == "random"), {})
+    title = f"{name}: {experiment.env_id} {experiment.env_kwargs or ''}"
+    for metric in [m for m in experiment.metrics if all(m in row for row in curves)]:
+        plot(curves, random, metric, title, out / f"{metric}.png")
 
 
 def main() -> None:

@@ -52,6 +52,12 @@ def _rest_of_critic(critic: BatchedMLP, hidden: th.Tensor, detach: bool = False)
     return hidden.squeeze(-1)
 
 
+def _simplex_in_action_scale(probabilities: th.Tensor, mask: th.Tensor) -> th.Tensor:
+    """Probability vectors in the [-1, 1] scale of the buffer and of ``tanh`` actions (padded dims zero);
+    SB3's ``predict`` maps them back to ``Box(0, 1)``."""
+    return (2.0 * probabilities - 1.0) * mask
+
+
 class MADDPGPolicy(BasePolicy):
     """Decentralised actors ``mu_i(o_i)`` and critics ``Q_i(x, a_1..a_N)`` for all agents.
 
@@ -172,14 +178,14 @@ class MADDPGPolicy(BasePolicy):
         if int(self.n_critics) != self.n_critics or self.n_critics < 1:
             raise ValueError(f"n_critics must be a positive integer (2: clipped double-Q), got {self.n_critics!r}.")
         if self.simplex_actions:
-            self._check_simplex_bounds()
+            self._check_simplex_actions()
         if self.infer_policies and not self.centralised_critic:
             raise ValueError(
                 "infer_policies=True replaces the other agents' policies in a centralised critic's target; "
                 f"{type(self).__name__}'s critics see only their own agent. Use MADDPG for inferred policies."
             )
 
-    def _check_simplex_bounds(self) -> None:
+    def _check_simplex_actions(self) -> None:
         if self.discrete or self.infer_policies:
             what = "Discrete actions (they are sampled one-hot already)" if self.discrete else "infer_policies=True"
             raise ValueError(
@@ -356,8 +362,7 @@ class MADDPGPolicy(BasePolicy):
         if self.discrete or self.simplex_actions:
             logits = outputs.masked_fill(~mask, MASKED_LOGIT)
             sample = sample_gumbel_softmax(logits, temperature, estimator, **estimator_options)
-            # Simplex actions live in the buffer's [-1, 1] scale, like tanh actions.
-            return sample if self.discrete else (2.0 * sample - 1.0) * mask
+            return sample if self.discrete else _simplex_in_action_scale(sample, mask)
         return th.tanh(outputs) * mask
 
     def buffer_actions(self, actions: th.Tensor) -> th.Tensor:
@@ -543,9 +548,8 @@ class MADDPGPolicy(BasePolicy):
         logits = outputs.masked_fill(~self.act_mask, MASKED_LOGIT)
         if self.discrete:
             return logits.argmax(dim=-1) if deterministic else sample_categorical(logits)
-        # [-1, 1] scale: SB3's predict maps it back to Box(0, 1)
-        probabilities = logits.softmax(-1) if deterministic else F.gumbel_softmax(logits, tau=self.temperature)
-        return (2.0 * probabilities - 1.0) * self.act_mask
+        probabilities = logits.softmax(-1) if deterministic else sample_gumbel_softmax(logits, self.temperature)
+        return _simplex_in_action_scale(probabilities, self.act_mask)
 
     def set_training_mode(self, mode: bool) -> None:
         self.actor.train(mode)

@@ -55,7 +55,8 @@ FAST_HYPERPARAMS: dict[str, Any] = {
 
 #: TD3's remedies for the critics' overestimate (as in MATD3), added to a preset: twin critics per
 #: agent with the smaller target, target policy smoothing, delayed actor and target updates. The
-#: ``SimpleSpeakerListener-v0`` entry of ``hyperparams/maddpg.yml`` adds them to the fast preset.
+#: ``SimpleSpeakerListener-v0`` entry of ``hyperparams/maddpg.yml`` adds the twin critics and the
+#: delay to the fast preset (with simplex actions, to which target smoothing does not apply).
 TD3_OPTIONS: dict[str, Any] = {
     "policy_kwargs": {"n_critics": 2},
     "target_policy_noise": 0.2,
