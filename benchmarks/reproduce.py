@@ -6,7 +6,7 @@
     python benchmarks/reproduce.py speaker_listener --merge results/a/speaker_listener results/b/speaker_listener
 
 ``--merge`` joins the CSVs of runs made in separate processes (one seed each, say) into one
-``--out/<experiment>/`` and redraws the plots over all their seeds.
+``--out/<experiment>/`` (the cross-play rows and scores too) and redraws the plots over all their seeds.
 
 Each run trains MADDPG and IDDPG with the same seeds, budget and hyperparameters, evaluates
 the paper's metrics every ``--eval-every`` steps (20 episodes) and at the end (100 episodes,
@@ -17,6 +17,9 @@ deterministic policies, the same start states for every policy), and writes unde
 - ``curves.csv``: the learning curves (algorithm, seed, timesteps, metrics);
 - ``<metric>.png``: each curve's mean over seeds with a min-max band, and the random policy;
 - ``<algo>_seed<seed>.zip``: the trained models (``MADDPG.load`` / ``IDDPG.load``);
+- ``best.csv`` and ``<algo>_seed<seed>_best.zip`` (experiments with a ``best_metric``): the
+  checkpoint whose learning-curve evaluation scored best, selected on the curve's episodes (reset
+  seeds 100,000+) and evaluated on the final evaluation's (10,000+), with the step it was saved at;
 - ``crossplay.csv`` (competitive tasks): for each seed, every pairing of one algorithm's
   ``crossplay_team`` (the adversaries, or predators) with the other team of each algorithm, over
   the same 100 evaluation episodes: the final metrics and each team's mean return;
@@ -69,6 +72,9 @@ class Experiment:
     #: For competitive tasks: the team whose policies are swapped in cross-play (the other team keeps
     #: the other algorithm's), as the paper's predator-prey table and Figure 5 do.
     crossplay_team: str | None = None
+    #: When set, the learning curve's evaluations also keep the checkpoint with the largest value of
+    #: this metric (SB3's ``best_model``); it is evaluated on the final evaluation's episodes too.
+    best_metric: str | None = None
 
 
 SPEAKER_LISTENER_METRICS = [
@@ -83,6 +89,16 @@ SPEAKER_LISTENER_METRICS = [
 #: The twin critics of TD3_OPTIONS in 2 x 128 networks.
 WIDE_TWIN_CRITICS = {**TD3_OPTIONS["policy_kwargs"], "net_arch": [128, 128]}
 
+#: Twin critics and delayed actors on the authors' relaxed moves (target smoothing does not apply
+#: to them), in 2 x 128 networks: MADDPG's YAML default for speaker-listener.
+SIMPLEX_TD3_WIDE = {
+    **FAST,
+    "policy_delay": TD3_OPTIONS["policy_delay"],
+    "policy_kwargs": {**WIDE_TWIN_CRITICS, "simplex_actions": True},
+}
+
+ADVERSARY_METRICS = ["good_success", "adversary_success", "landmarks_covered", "return"]
+
 EXPERIMENTS = {
     "speaker_listener": Experiment("sb3_maddpg/SimpleSpeakerListener-v0", SPEAKER_LISTENER_METRICS),
     "speaker_listener_td3": Experiment(
@@ -95,15 +111,19 @@ EXPERIMENTS = {
         SPEAKER_LISTENER_METRICS,
         hyperparams={**FAST, **TD3_OPTIONS, "policy_kwargs": WIDE_TWIN_CRITICS},
     ),
-    # Twin critics and delayed actors on the authors' relaxed moves (target smoothing does not apply to them).
     "speaker_listener_simplex_td3_wide": Experiment(
         "sb3_maddpg/SimpleSpeakerListener-v0",
         SPEAKER_LISTENER_METRICS,
-        hyperparams={
-            **FAST,
-            "policy_delay": TD3_OPTIONS["policy_delay"],
-            "policy_kwargs": {**WIDE_TWIN_CRITICS, "simplex_actions": True},
-        },
+        hyperparams=SIMPLEX_TD3_WIDE,
+        curve_episodes=50,
+        best_metric="target_touched",
+    ),
+    # The same with Adam's step decayed linearly to 0 (rl-zoo3's "lin_1e-3"): a test of whether a
+    # still final policy touches the target more often (it did not: docs/results.rst).
+    "speaker_listener_simplex_td3_wide_decay": Experiment(
+        "sb3_maddpg/SimpleSpeakerListener-v0",
+        SPEAKER_LISTENER_METRICS,
+        hyperparams={**SIMPLEX_TD3_WIDE, "learning_rate": "lin_1e-3"},
     ),
     # The paper's released code acts on MPE's moves with the soft Gumbel-softmax vector, a mix of forces.
     "speaker_listener_simplex": Experiment(
@@ -120,10 +140,9 @@ EXPERIMENTS = {
     "spread": Experiment(
         "sb3_maddpg/SimpleSpread-v0", ["landmark_distance_mean", "collisions", "return"], env_kwargs=dict(N=3)
     ),
-    "adversary": Experiment(
-        "sb3_maddpg/SimpleAdversary-v0",
-        ["good_success", "adversary_success", "landmarks_covered", "return"],
-        crossplay_team="adversary",
+    "adversary": Experiment("sb3_maddpg/SimpleAdversary-v0", ADVERSARY_METRICS, crossplay_team="adversary"),
+    "adversary_simplex_td3_wide": Experiment(
+        "sb3_maddpg/SimpleAdversary-v0", ADVERSARY_METRICS, hyperparams=SIMPLEX_TD3_WIDE, crossplay_team="adversary"
     ),
     "tag": Experiment("sb3_maddpg/SimpleTag-v0", ["touches", "return"], crossplay_team="adversary"),
     "keep_away": Experiment(
@@ -174,11 +193,18 @@ def run(
         return gym.make(experiment.env_id, **experiment.env_kwargs)
 
     random = evaluate_agents(RandomPolicy(make_env().action_space, 0), make_env(), 100, seed=10_000).summary()
-    finals, curves, models = [], [], {}
+    finals, curves, models, bests = [], [], {}, []
     for algo_name in algos:
         algo = ALGOS[algo_name]
         for seed in seeds:
-            callback = MetricsEvalCallback(make_env, eval_freq=eval_every, n_episodes=experiment.curve_episodes)
+            best_path = out / f"{algo_name.lower()}_seed{seed}_best.zip" if experiment.best_metric else None
+            callback = MetricsEvalCallback(
+                make_env,
+                eval_freq=eval_every,
+                n_episodes=experiment.curve_episodes,
+                best_model_save_path=best_path,
+                best_metric=experiment.best_metric or "return",
+            )
             model = algo("MlpPolicy", make_env(), seed=seed, **experiment.hyperparams)
             start = time.process_time()
             model.learn(timesteps, callback=callback)
@@ -187,6 +213,10 @@ def run(
             models[algo_name, seed] = model
             model.save(out / f"{algo_name.lower()}_seed{seed}.zip")
             finals.append({"algo": algo_name, "seed": seed, "cpu_seconds": round(cpu, 1), **final})
+            if best_path is not None:
+                best = evaluate_agents(algo.load(best_path), make_env(), 100, seed=10_000).summary()
+                selected = {f"selected_{experiment.best_metric}": callback.best[experiment.best_metric]}
+                bests.append({"algo": algo_name, "seed": seed, "at": callback.best["timesteps"], **selected, **best})
             curves += [{"algo": algo_name, "seed": seed, **point} for point in callback.history]
             print(
                 f"{name} {algo_name} seed {seed}: "
@@ -199,6 +229,8 @@ def run(
         rows = crossplay(models, make_env, experiment.crossplay_team, seeds)
         write_csv(out / "crossplay.csv", rows)
         write_csv(out / "crossplay_normalised.csv", normalised_rows(rows, experiment.crossplay_team, seeds))
+    if bests:
+        write_csv(out / "best.csv", bests)
     write_results(name, experiment, finals, curves, out)
     return finals
 
@@ -297,15 +329,18 @@ def plot(curves: list[dict], random: dict, metric: str, title: str, path: pathli
 
 
 def read_csv(path: pathlib.Path) -> list[dict]:
-    """A CSV written by :func:`write_csv`, numbers as ints or floats (``algo`` stays a string)."""
+    """A CSV written by :func:`write_csv`, numbers as ints or floats (names such as ``algo`` stay strings)."""
 
     def number(value: str) -> int | float | str:
         if value.lstrip("-").isdigit():
             return int(value)
-        return float(value) if value else value
+        try:
+            return float(value)
+        except ValueError:
+            return value
 
     with path.open(newline="") as f:
-        return [{k: v if k == "algo" else number(v) for k, v in row.items()} for row in csv.DictReader(f)]
+        return [{k: number(v) for k, v in row.items()} for row in csv.DictReader(f)]
 
 
 def merge(name: str, experiment: Experiment, runs: list[pathlib.Path], out: pathlib.Path) -> None:
@@ -323,6 +358,15 @@ def merge(name: str, experiment: Experiment, runs: list[pathlib.Path], out: path
         raise ValueError(f"The runs to merge repeat an (algorithm, seed) pair: {sorted(keys)}.")
     out.mkdir(parents=True, exist_ok=True)
     write_results(name, experiment, [*finals, *([random] if random else [])], curves, out)
+    best_files = [run_dir / "best.csv" for run_dir in runs if (run_dir / "best.csv").exists()]
+    if best_files:
+        write_csv(out / "best.csv", [row for path in best_files for row in read_csv(path)])
+    crossplay_files = [run_dir / "crossplay.csv" for run_dir in runs if (run_dir / "crossplay.csv").exists()]
+    if experiment.crossplay_team is not None and crossplay_files:
+        rows = [row for path in crossplay_files for row in read_csv(path)]
+        seeds = sorted({int(row["seed"]) for row in rows})
+        write_csv(out / "crossplay.csv", rows)
+        write_csv(out / "crossplay_normalised.csv", normalised_rows(rows, experiment.crossplay_team, seeds))
 
 
 def write_results(name: str, experiment: Experiment, finals: list[dict], curves: list[dict], out: pathlib.Path) -> None:

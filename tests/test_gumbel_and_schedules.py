@@ -44,6 +44,8 @@ def test_schedules():
     assert make_schedule("0.7")(0.0) == 0.7
     linear = make_schedule("lin_1.0_0.5")
     assert linear(1.0) == 1.0 and abs(linear(0.5) - 0.75) < 1e-9 and abs(linear(0.0) - 0.5) < 1e-9
+    to_zero = make_schedule("lin_1e-3")  # rl-zoo3's form
+    assert to_zero(1.0) == 1e-3 and abs(to_zero(0.25) - 2.5e-4) < 1e-12 and to_zero(0.0) == 0.0
     fast = make_schedule("lin_1.0_0.5_0.5")
     assert abs(fast(0.5) - 0.5) < 1e-9 and fast(0.1) == 0.5
     exp = make_schedule("exp_1.0_0.25")

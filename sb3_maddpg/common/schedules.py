@@ -39,7 +39,8 @@ def make_schedule(value: float | str | Schedule) -> Schedule:
     """Build a schedule from a float, a callable, or a string.
 
     Strings: ``"0.7"`` (constant), ``"lin_1.0_0.5"`` or ``"lin_1.0_0.5_0.8"`` (linear from 1.0 to
-    0.5 over the first 80 % of training, all of it by default), ``"exp_1.0_0.5[_fraction]"``.
+    0.5 over the first 80 % of training, all of it by default), ``"lin_1e-3"`` (rl-zoo3's form:
+    linear from 1e-3 to 0 over all of training), ``"exp_1.0_0.5[_fraction]"``.
 
     :param value: the schedule description
     """
@@ -47,6 +48,8 @@ def make_schedule(value: float | str | Schedule) -> Schedule:
         kind, *numbers = value.split("_")
         try:
             args = [float(x) for x in numbers]
+            if kind == "lin" and len(args) == 1:  # rl-zoo3's "lin_<start>": down to 0
+                return FloatSchedule(LinearSchedule(args[0], 0.0, 1.0))
             if kind == "lin" and len(args) in (2, 3):
                 return FloatSchedule(LinearSchedule(args[0], args[1], args[2] if len(args) == 3 else 1.0))
             if kind == "exp" and len(args) in (2, 3):
@@ -56,7 +59,7 @@ def make_schedule(value: float | str | Schedule) -> Schedule:
         except ValueError:
             pass
         raise ValueError(
-            f"Cannot read the schedule {value!r}: use a number, 'lin_<start>_<end>[_<fraction>]' or "
+            f"Cannot read the schedule {value!r}: use a number, 'lin_<start>[_<end>[_<fraction>]]' or "
             "'exp_<start>_<end>[_<fraction>]'."
         )
     return FloatSchedule(value)

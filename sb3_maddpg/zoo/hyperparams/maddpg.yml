@@ -56,8 +56,8 @@ sb3_maddpg/SimplePush-v0: &mpe
 # apply), two of TD3's remedies for the critics' overestimate (twin critics with clipped
 # double-Q, delayed actor updates; target smoothing does not apply to simplex actions) and
 # 2 x 128 networks: after 160,000 steps the listener ended 0.082 from the target on average and
-# touched it at the end of 78 % of the episodes, on two seeds (docs/results.rst, speaker-listener;
-# benchmarks/reproduce.py speaker_listener_simplex_td3_wide).
+# touched it at the end of 78 % of the episodes, on two seeds; longer training does not raise that
+# (docs/results.rst, speaker-listener; benchmarks/reproduce.py speaker_listener_simplex_td3_wide).
 sb3_maddpg/SimpleSpeakerListener-v0:
   <<: *mpe
   policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU, n_critics=2, simplex_actions=True)"
