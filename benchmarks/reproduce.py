@@ -125,6 +125,15 @@ EXPERIMENTS = {
         SPEAKER_LISTENER_METRICS,
         hyperparams={**SIMPLEX_TD3_WIDE, "learning_rate": "lin_1e-3"},
     ),
+    # The same with the paper's batches of 1024 transitions: a test of whether less noisy gradients
+    # steady the late touch rate (docs/results.rst).
+    "speaker_listener_simplex_td3_wide_batch1024": Experiment(
+        "sb3_maddpg/SimpleSpeakerListener-v0",
+        SPEAKER_LISTENER_METRICS,
+        hyperparams={**SIMPLEX_TD3_WIDE, "batch_size": 1024},
+        curve_episodes=50,
+        best_metric="target_touched",
+    ),
     # The paper's released code acts on MPE's moves with the soft Gumbel-softmax vector, a mix of forces.
     "speaker_listener_simplex": Experiment(
         "sb3_maddpg/SimpleSpeakerListener-v0",

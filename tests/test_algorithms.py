@@ -42,6 +42,18 @@ def test_one_module_holds_every_agent():
     assert local == 18 + 5
 
 
+def test_training_mode_reaches_every_network_and_device_follows_the_buffers():
+    policy = MADDPG("MlpPolicy", SPREAD, **FAST).policy
+    policy.set_training_mode(False)
+    policy.critic.train()  # changed behind the policy's back
+    policy.set_training_mode(False)
+    online = [*policy.actor.modules(), *policy.critic.modules()]
+    assert not policy.training and not any(module.training for module in online)
+    policy.set_training_mode(True)
+    assert policy.training and all(module.training for module in online)
+    assert policy.device == next(policy.parameters()).device == policy.act_mask.device
+
+
 def test_padded_action_dims_are_masked():
     env = gym.make(SPEAKER_LISTENER, continuous_actions=True)
     model = MADDPG("MlpPolicy", env, **FAST)

@@ -526,6 +526,12 @@ class MADDPGPolicy(BasePolicy):
         return sub_policy_mean(values, sub_policies, self.n_sub_policies)
 
     # -- SB3's interface ----------------------------------------------------------------------
+    @property
+    def device(self) -> th.device:
+        # SB3's finds the first parameter by walking the module tree, on every predict().
+        act_mask = self._buffers.get("act_mask")
+        return super().device if act_mask is None else act_mask.device
+
     def forward(self, observation: th.Tensor, deterministic: bool = True) -> th.Tensor:
         return self._predict(observation, deterministic=deterministic)
 
@@ -552,8 +558,10 @@ class MADDPGPolicy(BasePolicy):
         return _simplex_in_action_scale(probabilities, self.act_mask)
 
     def set_training_mode(self, mode: bool) -> None:
-        self.actor.train(mode)
-        self.critic.train(mode)
-        if self.infer_policies:
-            self.inferred.train(mode)
+        networks = [self.actor, self.critic, self.inferred] if self.infer_policies else [self.actor, self.critic]
+        # SB3 calls this before every predict(): walking the module tree each env step costs more than the forward.
+        if self.training == mode and all(network.training == mode for network in networks):
+            return
+        for network in networks:
+            network.train(mode)
         self.training = mode
