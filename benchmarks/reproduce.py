@@ -90,7 +90,8 @@ SPEAKER_LISTENER_METRICS = [
 WIDE_TWIN_CRITICS = {**TD3_OPTIONS["policy_kwargs"], "net_arch": [128, 128]}
 
 #: Twin critics and delayed actors on the authors' relaxed moves (target smoothing does not apply
-#: to them), in 2 x 128 networks: MADDPG's YAML default for speaker-listener.
+#: to them), in 2 x 128 networks; with the paper's batches of 1024 (``..._batch1024``), MADDPG's
+#: YAML default for speaker-listener.
 SIMPLEX_TD3_WIDE = {
     **FAST,
     "policy_delay": TD3_OPTIONS["policy_delay"],
@@ -125,8 +126,8 @@ EXPERIMENTS = {
         SPEAKER_LISTENER_METRICS,
         hyperparams={**SIMPLEX_TD3_WIDE, "learning_rate": "lin_1e-3"},
     ),
-    # The same with the paper's batches of 1024 transitions: a test of whether less noisy gradients
-    # steady the late touch rate (docs/results.rst).
+    # The same with the paper's batches of 1024 transitions (MADDPG's YAML default): the final and
+    # best touch rates rise on every seed compared (docs/results.rst).
     "speaker_listener_simplex_td3_wide_batch1024": Experiment(
         "sb3_maddpg/SimpleSpeakerListener-v0",
         SPEAKER_LISTENER_METRICS,
@@ -383,7 +384,7 @@ def write_results(name: str, experiment: Experiment, finals: list[dict], curves:
     write_csv(out / "final.csv", finals)
     write_csv(out / "curves.csv", curves)
     random = next((row for row in finals if row["algo"] == "random"), {})
-    title = f"{name}: {experiment.env_id} {experiment.env_kwargs or ''}"
+    title = f"{name}\n{experiment.env_id} {experiment.env_kwargs or ''}".rstrip()
     for metric in [m for m in experiment.metrics if all(m in row for row in curves)]:
         plot(curves, random, metric, title, out / f"{metric}.png")
 

@@ -63,8 +63,8 @@ def test_paper_entry_equals_the_python_preset(algo):
     assert paper == presets.PAPER_HYPERPARAMS
 
 
-def test_speaker_listener_entry_is_the_fast_preset_with_relaxed_moves_twin_critics_and_delay():
-    """The settings of ``reproduce.py speaker_listener_simplex_td3_wide`` (docs/results.rst)."""
+def test_speaker_listener_entry_is_the_fast_preset_with_relaxed_moves_twin_critics_delay_and_large_batches():
+    """The settings of ``reproduce.py speaker_listener_simplex_td3_wide_batch1024`` (docs/results.rst)."""
     entry = read_yaml("maddpg")["sb3_maddpg/SimpleSpeakerListener-v0"]
     policy_kwargs = eval(entry.pop("policy_kwargs"), {"nn": nn})
     assert policy_kwargs == {
@@ -75,7 +75,9 @@ def test_speaker_listener_entry_is_the_fast_preset_with_relaxed_moves_twin_criti
     }
     assert entry["policy_delay"] == presets.TD3_OPTIONS["policy_delay"]
     assert "target_policy_noise" not in entry  # it does not apply to simplex actions
-    assert {k: entry[k] for k in presets.FAST_HYPERPARAMS} == presets.FAST_HYPERPARAMS
+    assert entry["batch_size"] == presets.PAPER_HYPERPARAMS["batch_size"]  # the rest is the fast preset
+    fast = {k: v for k, v in presets.FAST_HYPERPARAMS.items() if k != "batch_size"}
+    assert {k: entry[k] for k in fast} == fast
 
 
 def test_the_python_preset_builds_the_paper_model():

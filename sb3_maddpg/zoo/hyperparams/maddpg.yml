@@ -54,12 +54,16 @@ sb3_maddpg/SimplePush-v0: &mpe
 # Cooperative communication: the authors' relaxed moves (simplex_actions: the env receives the
 # Gumbel-softmax probability vector; exploration is that sampling, so exploration_noise does not
 # apply), two of TD3's remedies for the critics' overestimate (twin critics with clipped
-# double-Q, delayed actor updates; target smoothing does not apply to simplex actions) and
-# 2 x 128 networks: after 160,000 steps the listener ended 0.082 from the target on average and
-# touched it at the end of 78 % of the episodes, on two seeds; longer training does not raise that
-# (docs/results.rst, speaker-listener; benchmarks/reproduce.py speaker_listener_simplex_td3_wide).
+# double-Q, delayed actor updates; target smoothing does not apply to simplex actions), 2 x 128
+# networks and the paper's batches of 1024: in 320,000 steps (12,800 episodes) the best
+# checkpoints of four seeds touched the target at the end of 82 % of held-out episodes on
+# average (78 to 86 %), the final models 77 % (67 to 83 %); with batches of 256, 76 % and 61 %
+# on three seeds; about 32 CPU minutes per seed (docs/results.rst, speaker-listener;
+# benchmarks/reproduce.py speaker_listener_simplex_td3_wide_batch1024).
 sb3_maddpg/SimpleSpeakerListener-v0:
   <<: *mpe
+  n_timesteps: !!float 3.2e5
+  batch_size: 1024
   policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU, n_critics=2, simplex_actions=True)"
   policy_delay: 2
 
