@@ -528,7 +528,7 @@ class MADDPGPolicy(BasePolicy):
     # -- SB3's interface ----------------------------------------------------------------------
     @property
     def device(self) -> th.device:
-        # SB3's finds the first parameter by walking the module tree, on every predict().
+        # SB3's version walks the module tree to the first parameter, on every predict().
         act_mask = self._buffers.get("act_mask")
         return super().device if act_mask is None else act_mask.device
 
