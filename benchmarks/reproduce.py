@@ -36,7 +36,7 @@ import argparse
 import csv
 import pathlib
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import gymnasium as gym
@@ -98,6 +98,14 @@ SIMPLEX_TD3_WIDE = {
     "policy_kwargs": {**WIDE_TWIN_CRITICS, "simplex_actions": True},
 }
 
+SPEAKER_LISTENER_SIMPLEX_TD3_WIDE = Experiment(
+    "sb3_maddpg/SimpleSpeakerListener-v0",
+    SPEAKER_LISTENER_METRICS,
+    hyperparams=SIMPLEX_TD3_WIDE,
+    curve_episodes=50,
+    best_metric="target_touched",
+)
+
 ADVERSARY_METRICS = ["good_success", "adversary_success", "landmarks_covered", "return"]
 
 EXPERIMENTS = {
@@ -112,13 +120,7 @@ EXPERIMENTS = {
         SPEAKER_LISTENER_METRICS,
         hyperparams={**FAST, **TD3_OPTIONS, "policy_kwargs": WIDE_TWIN_CRITICS},
     ),
-    "speaker_listener_simplex_td3_wide": Experiment(
-        "sb3_maddpg/SimpleSpeakerListener-v0",
-        SPEAKER_LISTENER_METRICS,
-        hyperparams=SIMPLEX_TD3_WIDE,
-        curve_episodes=50,
-        best_metric="target_touched",
-    ),
+    "speaker_listener_simplex_td3_wide": SPEAKER_LISTENER_SIMPLEX_TD3_WIDE,
     # The same with Adam's step decayed linearly to 0 (rl-zoo3's "lin_1e-3"): a test of whether a
     # still final policy touches the target more often (it did not: docs/results.rst).
     "speaker_listener_simplex_td3_wide_decay": Experiment(
@@ -128,12 +130,8 @@ EXPERIMENTS = {
     ),
     # The same with the paper's batches of 1024 transitions (MADDPG's YAML default): the final and
     # best touch rates rise on every seed compared (docs/results.rst).
-    "speaker_listener_simplex_td3_wide_batch1024": Experiment(
-        "sb3_maddpg/SimpleSpeakerListener-v0",
-        SPEAKER_LISTENER_METRICS,
-        hyperparams={**SIMPLEX_TD3_WIDE, "batch_size": 1024},
-        curve_episodes=50,
-        best_metric="target_touched",
+    "speaker_listener_simplex_td3_wide_batch1024": replace(
+        SPEAKER_LISTENER_SIMPLEX_TD3_WIDE, hyperparams={**SIMPLEX_TD3_WIDE, "batch_size": 1024}
     ),
     # The paper's released code acts on MPE's moves with the soft Gumbel-softmax vector, a mix of forces.
     "speaker_listener_simplex": Experiment(

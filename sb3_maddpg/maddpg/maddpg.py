@@ -338,8 +338,7 @@ class MADDPG(OffPolicyAlgorithm):
         module.optimizer.step()
 
     def _optimizers(self) -> list[th.optim.Optimizer]:
-        optimizers = [self.actor.optimizer, self.critic.optimizer]
-        return [*optimizers, self.policy.inferred.optimizer] if self.infer_policies else optimizers
+        return [network.optimizer for network in self.policy.online_networks]
 
     # -- logging --------------------------------------------------------------------------------
     def _record_losses(self, critic_losses: th.Tensor, actor_losses: th.Tensor | None) -> None:

@@ -274,6 +274,10 @@ class MADDPGPolicy(BasePolicy):
                 self.inferred.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
             )
             self.inferred_target.requires_grad_(False)
+        #: The networks with an optimizer (a plain tuple: not registered again as submodules).
+        self.online_networks = (
+            (self.actor, self.critic, self.inferred) if self.infer_policies else (self.actor, self.critic)
+        )
 
     def _make_actor(self, hidden: list[int]) -> BatchedMLP:
         members = self.n_sub_policies * (1 if self.share_parameters else self.n_agents)
@@ -558,10 +562,9 @@ class MADDPGPolicy(BasePolicy):
         return _simplex_in_action_scale(probabilities, self.act_mask)
 
     def set_training_mode(self, mode: bool) -> None:
-        networks = [self.actor, self.critic, self.inferred] if self.infer_policies else [self.actor, self.critic]
         # SB3 calls this before every predict(): walking the module tree each env step costs more than the forward.
-        if self.training == mode and all(network.training == mode for network in networks):
+        if self.training == mode and all(network.training == mode for network in self.online_networks):
             return
-        for network in networks:
+        for network in self.online_networks:
             network.train(mode)
         self.training = mode
