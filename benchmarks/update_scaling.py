@@ -5,9 +5,11 @@ the critics' loss and step, the actors' loss and step, and the Polyak updates. T
 version is the package's own ``MADDPG.train``; the loop version runs N separate ``nn.Linear``
 MLPs of the same sizes agent by agent (how most implementations are written). Achieved
 GFLOP/s are counted from the layer sizes and compared with a dense matmul measured in the
-same run (the machine's practical limit).
+same run (the machine's practical limit). The three take turns in each of ``--rounds`` rounds, and
+the speed-up and the share of the matmul rate are medians of the per-round figures, so a change in
+the machine's speed during the run (common on shared machines) cancels out.
 
-    python benchmarks/update_scaling.py [--agents 3 6 12 24] [--batch 1024] [--threads 1]
+    python benchmarks/update_scaling.py [--agents 3 6 12 24] [--batch 1024] [--threads 1] [--rounds 5]
 
 Synthetic replay data with the shapes of SimpleSpread-N (obs 6N, 5 actions) keeps the
 figures independent of the env.
@@ -18,6 +20,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import time
+from collections.abc import Callable
 
 import numpy as np
 import torch as th
@@ -145,21 +148,20 @@ def update_flops(n_agents: int, batch: int) -> float:
     return 2.0 * n_agents * batch * per_agent
 
 
-def seconds_per_call(fn, repeats: int, min_time: float = 1.0) -> float:
-    fn()  # warm-up
-    best = float("inf")
-    for _ in range(3):
-        start, count = time.perf_counter(), 0
-        while count < repeats or time.perf_counter() - start < min_time:
-            fn()
-            count += 1
-        best = min(best, (time.perf_counter() - start) / count)
-    return best
-
-
-def matmul_gflops() -> float:
-    a, b = th.randn(1024, 1024), th.randn(1024, 1024)
-    return 2 * 1024**3 / seconds_per_call(lambda: a @ b, 10) / 1e9
+def interleaved_seconds(calls: dict[str, Callable[[], object]], rounds: int, min_time: float) -> dict[str, list[float]]:
+    """Seconds per call of each function, one figure per round, the functions taking turns within
+    each round: a change in the machine's speed during the run then reaches every function alike."""
+    for call in calls.values():
+        call()  # warm-up
+    seconds: dict[str, list[float]] = {name: [] for name in calls}
+    for _ in range(rounds):
+        for name, call in calls.items():
+            start, count = time.perf_counter(), 0
+            while count < 2 or time.perf_counter() - start < min_time:
+                call()
+                count += 1
+            seconds[name].append((time.perf_counter() - start) / count)
+    return seconds
 
 
 def main() -> None:
@@ -167,21 +169,31 @@ def main() -> None:
     parser.add_argument("--agents", type=int, nargs="+", default=[3, 6, 12, 24])
     parser.add_argument("--batch", type=int, default=1024)
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--rounds", type=int, default=5, help="alternating timing rounds per N (medians are printed)")
+    parser.add_argument("--round-time", type=float, default=0.5, help="seconds each contender runs per round")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
-    peak = matmul_gflops()
+    a, b = th.randn(1024, 1024), th.randn(1024, 1024)
     print(f"torch {th.__version__}, {args.threads} thread(s), batch {args.batch}, hidden {HIDDEN}")
-    print(f"dense 1024x1024 matmul: {peak:.1f} GFLOP/s\n")
-    print(f"{'N':>3} {'batched ms':>11} {'loop ms':>9} {'speed-up':>9} {'batched GFLOP/s':>16} {'% of matmul':>12}")
+    print(f"medians of {args.rounds} rounds, in each the batched update, the loop and a 1024x1024 matmul in turn\n")
+    header = f"{'N':>3} {'batched ms':>11} {'loop ms':>9} {'speed-up':>9} {'(range)':>13} {'GFLOP/s':>8} {'matmul':>7}"
+    print(f"{header} {'% of matmul':>12}")
     for n in args.agents:
         model = make_model(n, args.batch)
-        batched = seconds_per_call(lambda model=model: model.train(1, args.batch), 5)
         loop = LoopMADDPG(n, 6 * n, args.batch)
-        looped = seconds_per_call(loop.update, 5)
+        seconds = interleaved_seconds(
+            {"batched": lambda model=model: model.train(1, args.batch), "loop": loop.update, "matmul": lambda: a @ b},
+            args.rounds,
+            args.round_time,
+        )
+        batched, looped, matmul = (np.array(seconds[name]) for name in ("batched", "loop", "matmul"))
+        speed_ups = looped / batched
         gflops = update_flops(n, args.batch) / batched / 1e9
+        peak = 2 * 1024**3 / matmul / 1e9
+        spread = f"{speed_ups.min():.2f}-{speed_ups.max():.2f}"
         print(
-            f"{n:>3} {batched * 1e3:>11.2f} {looped * 1e3:>9.2f} {looped / batched:>8.2f}x {gflops:>16.1f} "
-            f"{gflops / peak:>11.0%}"
+            f"{n:>3} {np.median(batched) * 1e3:>11.2f} {np.median(looped) * 1e3:>9.2f} {np.median(speed_ups):>8.2f}x "
+            f"{spread:>13} {np.median(gflops):>8.1f} {np.median(peak):>7.1f} {np.median(gflops / peak):>11.0%}"
         )
 
 

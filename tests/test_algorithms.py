@@ -54,6 +54,33 @@ def test_training_mode_reaches_every_network_and_device_follows_the_buffers():
     assert policy.device == next(policy.parameters()).device == policy.act_mask.device
 
 
+@pytest.mark.parametrize("actions", ["tanh", "simplex", "discrete"])
+def test_rollout_actions_are_sb3s_predict_path_exactly(actions):
+    """The rollout's direct action selection gives, bit for bit, the actions and buffer actions of
+    SB3's ``_sample_action`` through ``predict``, noise and Gumbel draws included."""
+    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+    env = gym.make(SPEAKER_LISTENER, continuous_actions=actions != "discrete")
+    kwargs = dict(policy_kwargs=dict(simplex_actions=True)) if actions == "simplex" else {}
+    model = MADDPG("MlpPolicy", env, **FAST, **kwargs).learn(80)
+    draws = []
+    for sample_action in (MADDPG._sample_action, OffPolicyAlgorithm._sample_action):
+        np.random.seed(5)
+        th.manual_seed(5)
+        draws.append([sample_action(model, model.learning_starts, model.action_noise, 1) for _ in range(10)])
+    for (action, buffer_action), (sb3_action, sb3_buffer_action) in zip(*draws, strict=True):
+        assert np.array_equal(action, sb3_action) and np.array_equal(buffer_action, sb3_buffer_action)
+    assert len({buffer_action.tobytes() for _, buffer_action in draws[0]}) > 1  # the draws differ step to step
+
+
+def test_rollout_acts_with_the_training_envs_sub_policies():
+    model = MADDPG("MlpPolicy", SPREAD, n_sub_policies=3, **FAST).learn(60)
+    model._rollout_sub_policies = np.array([[2, 0, 1]])
+    action, _ = model._sample_action(model.learning_starts, None, 1)
+    expected, _ = model.predict(model._last_obs, sub_policies=[2, 0, 1])
+    assert np.allclose(action, expected) and model._drawn_sub_policies is None
+
+
 def test_padded_action_dims_are_masked():
     env = gym.make(SPEAKER_LISTENER, continuous_actions=True)
     model = MADDPG("MlpPolicy", env, **FAST)

@@ -24,6 +24,23 @@ def test_members_are_independent():
     assert first[1].abs().sum() > 0 and first[[0, 2, 3]].abs().sum() == 0
 
 
+def test_in_place_relu_changes_neither_outputs_nor_gradients():
+    mlp = BatchedMLP(2, 3, [8, 8], 2)
+    relus = [module for module in mlp if isinstance(module, nn.ReLU)]
+    assert relus and all(relu.inplace for relu in relus)
+    x = th.randn(2, 5, 3)
+    results = []
+    for inplace in (True, False):
+        for relu in relus:
+            relu.inplace = inplace
+        mlp.zero_grad()
+        out = mlp(x)
+        out.pow(2).sum().backward()
+        results.append([out.detach(), *(p.grad.clone() for p in mlp.parameters())])
+    assert all(th.equal(a, b) for a, b in zip(*results, strict=True))
+    assert not hasattr(BatchedMLP(2, 3, [8], 2, nn.Tanh)[1], "inplace")  # only ReLUs are made in place
+
+
 def test_initialisation_scale_matches_nn_linear():
     layer = BatchedLinear(2, 64, 64)
     reference = nn.Linear(64, 64)

@@ -48,6 +48,12 @@ class BatchedLinear(nn.Module):
         return f"n_members={self.n_members}, in_features={self.in_features}, out_features={self.out_features}"
 
 
+def _activation(activation_fn: type[nn.Module]) -> nn.Module:
+    # A ReLU overwrites its input in place: the pre-activation is a fresh (members, batch, width) tensor that
+    # nothing else reads, and allocating and writing another one costs more than the ReLU's arithmetic.
+    return activation_fn(inplace=True) if issubclass(activation_fn, nn.ReLU) else activation_fn()
+
+
 class BatchedMLP(nn.Sequential):
     """An MLP per member, all members evaluated together.
 
@@ -69,7 +75,7 @@ class BatchedMLP(nn.Sequential):
         layers: list[nn.Module] = []
         sizes = [in_features, *hidden_sizes]
         for size_in, size_out in itertools.pairwise(sizes):
-            layers += [BatchedLinear(n_members, size_in, size_out), activation_fn()]
+            layers += [BatchedLinear(n_members, size_in, size_out), _activation(activation_fn)]
         layers.append(BatchedLinear(n_members, sizes[-1], out_features))
         super().__init__(*layers)
         self.n_members = n_members

@@ -143,11 +143,12 @@ class MultiAgentReplayBuffer(ReplayBuffer):
             self._normalize_reward(self.agent_rewards[batch_inds, env_indices], env),
             self.agent_dones[batch_inds, env_indices],
         )
-        tensors = tuple(map(self.to_torch, data))
+        # Fancy indexing made every array afresh: the tensors can share their memory instead of copying it.
+        tensors = tuple(self.to_torch(array, copy=False) for array in data)
         states = next_states = sub_policies = None
         if self.state_dim is not None:
-            states = self.to_torch(self.states[batch_inds, env_indices])
-            next_states = self.to_torch(self.next_states[batch_inds, env_indices])
+            states = self.to_torch(self.states[batch_inds, env_indices], copy=False)
+            next_states = self.to_torch(self.next_states[batch_inds, env_indices], copy=False)
         if self.n_sub_policies > 1:
-            sub_policies = self.to_torch(self.sub_policies[batch_inds, env_indices]).long()
+            sub_policies = self.to_torch(self.sub_policies[batch_inds, env_indices], copy=False).long()
         return MultiAgentReplayBufferSamples(*tensors, states, next_states, sub_policies)

@@ -186,7 +186,6 @@ class MADDPG(OffPolicyAlgorithm):
         self._rollout_sub_policies: np.ndarray | None = None
         self._drawn_sub_policies: np.ndarray | None = None
         self._fixed_sub_policies: np.ndarray | None = None
-        self._collecting = False
         if _init_setup_model:
             self._setup_model()
 
@@ -456,8 +455,6 @@ class MADDPG(OffPolicyAlgorithm):
     def _sub_policies_for_predict(
         self, observation: np.ndarray, episode_start: np.ndarray | None, sub_policies: Any
     ) -> np.ndarray:
-        if self._collecting:  # the training rollout: the sub-policies drawn for the training envs
-            return self._rollout_sub_policies
         n_agents = self.agent_spec.n_agents
         if sub_policies is not None:
             return as_sub_policy_indices(sub_policies, n_agents, self.n_sub_policies)
@@ -496,13 +493,31 @@ class MADDPG(OffPolicyAlgorithm):
         self.policy.temperature = self.temperature  # simplex actions sample at the current (or loaded) temperature
         return super().predict(observation, state, episode_start, deterministic)
 
-    def _sample_action(self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1):
-        # SB3's rollout calls predict(); the flag makes it act with the training envs' sub-policies.
-        self._collecting = True
-        try:
+    def _sample_action(
+        self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """SB3's exploration step (``OffPolicyAlgorithm._sample_action``) without ``predict``'s checks.
+
+        The rollout's observations are the env's own, so the per-step conversions and checks of
+        ``predict`` are skipped; the arithmetic is SB3's, in its order (the Box round trip
+        ``scale_action(unscale_action(a))`` included), so a seed gives the same run.
+        """
+        if self.num_timesteps < learning_starts:
             return super()._sample_action(learning_starts, action_noise, n_envs)
-        finally:
-            self._collecting = False
+        policy = self.policy
+        policy.set_training_mode(False)
+        if self.n_sub_policies > 1:  # act with the sub-policies drawn for the training envs
+            policy.sub_policy_indices = th.as_tensor(self._rollout_sub_policies, device=policy.device)
+        policy.temperature = self.temperature
+        with th.no_grad():
+            actions = policy._predict(th.as_tensor(self._last_obs, device=policy.device), deterministic=False)
+        actions = actions.cpu().numpy().reshape((-1, *self.action_space.shape))
+        if not isinstance(self.action_space, spaces.Box):
+            return actions, actions
+        scaled_action = policy.scale_action(policy.unscale_action(actions))
+        if action_noise is not None:
+            scaled_action = np.clip(scaled_action + action_noise(), -1, 1)
+        return policy.unscale_action(scaled_action), scaled_action
 
     # -- saving ---------------------------------------------------------------------------------
     def _excluded_save_params(self) -> list[str]:
@@ -519,7 +534,6 @@ class MADDPG(OffPolicyAlgorithm):
             "_rollout_sub_policies",
             "_drawn_sub_policies",
             "_fixed_sub_policies",
-            "_collecting",
         ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:

@@ -36,7 +36,7 @@ def _first_layer(context: th.Tensor, critic_actions: th.Tensor, weight: th.Tenso
     """
     context_dim = context.shape[-1]
     hidden = th.baddbmm(bias, context, weight[:, :context_dim])
-    return th.baddbmm(hidden, critic_actions, weight[:, context_dim:])
+    return hidden.baddbmm_(critic_actions, weight[:, context_dim:])  # in place: no copy of the (N, B, H) sum
 
 
 def _rest_of_critic(critic: BatchedMLP, hidden: th.Tensor, detach: bool = False) -> th.Tensor:
