@@ -256,6 +256,15 @@ class MADDPG(OffPolicyAlgorithm):
             pairs.append((self.policy.inferred, self.policy.inferred_target))
         self._online_params = [p for online, _ in pairs for p in online.parameters()]
         self._target_params = [p for _, target in pairs for p in target.parameters()]
+        # Per optimised network, listed once rather than per gradient step: the parameters its optimizer
+        # steps, and its own (batched) parameters, whose gradients are clipped per member.
+        self._gradient_params = {
+            network: (
+                [p for group in network.optimizer.param_groups for p in group["params"]],
+                list(network.parameters()),
+            )
+            for network in self.policy.online_networks
+        }
 
     # -- the update -----------------------------------------------------------------------------
     def train(self, gradient_steps: int, batch_size: int = 256) -> None:
@@ -330,10 +339,12 @@ class MADDPG(OffPolicyAlgorithm):
 
     def _gradient_step(self, module: nn.Module, losses: th.Tensor) -> None:
         """One optimizer step on the sum of the members' losses, each member's gradient norm clipped alone."""
-        module.optimizer.zero_grad()
+        stepped, own = self._gradient_params[module]
+        for param in stepped:  # Optimizer.zero_grad(set_to_none=True), less its per-call hooks and profiling
+            param.grad = None
         losses.sum().backward()
         if self.max_grad_norm is not None:
-            clip_grad_norm_per_member(module.parameters(), self.max_grad_norm)
+            clip_grad_norm_per_member(own, self.max_grad_norm)
         module.optimizer.step()
 
     def _optimizers(self) -> list[th.optim.Optimizer]:
@@ -531,6 +542,7 @@ class MADDPG(OffPolicyAlgorithm):
             "agent_ep_info_buffer",
             "_online_params",
             "_target_params",
+            "_gradient_params",
             "_rollout_sub_policies",
             "_drawn_sub_policies",
             "_fixed_sub_policies",
