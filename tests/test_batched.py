@@ -39,6 +39,7 @@ def test_in_place_relu_changes_neither_outputs_nor_gradients():
         results.append([out.detach(), *(p.grad.clone() for p in mlp.parameters())])
     assert all(th.equal(a, b) for a, b in zip(*results, strict=True))
     assert not hasattr(BatchedMLP(2, 3, [8], 2, nn.Tanh)[1], "inplace")  # only ReLUs are made in place
+    assert not BatchedMLP(2, 3, [8], 2, lambda: nn.ReLU())[1].inplace  # a factory is called as it is
 
 
 def test_initialisation_scale_matches_nn_linear():

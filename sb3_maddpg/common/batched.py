@@ -51,7 +51,8 @@ class BatchedLinear(nn.Module):
 def _activation(activation_fn: type[nn.Module]) -> nn.Module:
     # A ReLU overwrites its input in place: the pre-activation is a fresh (members, batch, width) tensor that
     # nothing else reads, and allocating and writing another one costs more than the ReLU's arithmetic.
-    return activation_fn(inplace=True) if issubclass(activation_fn, nn.ReLU) else activation_fn()
+    is_relu = isinstance(activation_fn, type) and issubclass(activation_fn, nn.ReLU)
+    return activation_fn(inplace=True) if is_relu else activation_fn()
 
 
 class BatchedMLP(nn.Sequential):
