@@ -3,7 +3,8 @@
 A full update is what ``MADDPG.train`` does per gradient step: target actions and target Q,
 the critics' loss and step, the actors' loss and step, and the Polyak updates. The batched
 version is the package's own ``MADDPG.train``; the loop version runs N separate ``nn.Linear``
-MLPs of the same sizes agent by agent (how most implementations are written). Achieved
+MLPs of the same sizes agent by agent (how most implementations are written). Both sample
+their batch from the same replay buffer in every update. Achieved
 GFLOP/s are counted from the layer sizes and compared with a dense matmul measured in the
 same run (the machine's practical limit). The three take turns in each of ``--rounds`` rounds, and
 the speed-up and the share of the matmul rate are medians of the per-round figures, so a change in
@@ -79,10 +80,14 @@ def mlp(sizes: list[int]) -> nn.Sequential:
 
 
 class LoopMADDPG:
-    """The same update written agent by agent with separate networks and optimizers."""
+    """The same update written agent by agent with separate networks and optimizers.
 
-    def __init__(self, n_agents: int, obs_dim: int, batch: int) -> None:
-        self.n, self.obs_dim, self.batch = n_agents, obs_dim, batch
+    Each update samples its batch from ``replay_buffer`` (the batched model's), as the batched
+    update does, so both sides pay the same sampling.
+    """
+
+    def __init__(self, n_agents: int, obs_dim: int, batch: int, replay_buffer) -> None:
+        self.n, self.obs_dim, self.batch, self.replay_buffer = n_agents, obs_dim, batch, replay_buffer
         critic_in = n_agents * (obs_dim + ACT_DIM)
         self.actors = [mlp([obs_dim, *HIDDEN, ACT_DIM]) for _ in range(n_agents)]
         self.critics = [mlp([critic_in, *HIDDEN, 1]) for _ in range(n_agents)]
@@ -90,20 +95,18 @@ class LoopMADDPG:
         self.critic_targets = [mlp([critic_in, *HIDDEN, 1]) for _ in range(n_agents)]
         self.actor_opts = [th.optim.Adam(a.parameters(), lr=1e-3, fused=True) for a in self.actors]
         self.critic_opts = [th.optim.Adam(c.parameters(), lr=1e-3, fused=True) for c in self.critics]
-        self.obs = th.randn(batch, n_agents, obs_dim)
-        self.next_obs = th.randn(batch, n_agents, obs_dim)
-        self.actions = th.rand(batch, n_agents, ACT_DIM) * 2 - 1
-        self.rewards = th.randn(batch, n_agents)
 
     def update(self) -> None:
-        obs, next_obs, actions = self.obs, self.next_obs, self.actions
+        data = self.replay_buffer.sample(self.batch)
+        obs, next_obs, rewards = data.observations, data.next_observations, data.agent_rewards
+        actions = data.actions.view(-1, self.n, ACT_DIM)
         with th.no_grad():
             next_actions = th.stack([th.tanh(self.actor_targets[i](next_obs[:, i])) for i in range(self.n)], 1)
             next_input = th.cat([next_obs.flatten(1), next_actions.flatten(1)], 1)
         critic_input = th.cat([obs.flatten(1), actions.flatten(1)], 1)
         for i in range(self.n):
             with th.no_grad():
-                target = self.rewards[:, i : i + 1] + 0.95 * self.critic_targets[i](next_input)
+                target = rewards[:, i : i + 1] + 0.95 * self.critic_targets[i](next_input)
             loss = (self.critics[i](critic_input) - target).pow(2).mean()
             self.critic_opts[i].zero_grad()
             loss.backward()
@@ -180,7 +183,7 @@ def main() -> None:
     print(f"{header} {'% of matmul':>12}")
     for n in args.agents:
         model = make_model(n, args.batch)
-        loop = LoopMADDPG(n, 6 * n, args.batch)
+        loop = LoopMADDPG(n, 6 * n, args.batch, model.replay_buffer)
         seconds = interleaved_seconds(
             {"batched": lambda model=model: model.train(1, args.batch), "loop": loop.update, "matmul": lambda: a @ b},
             args.rounds,
