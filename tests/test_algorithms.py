@@ -92,6 +92,15 @@ def test_padded_action_dims_are_masked():
         assert discrete.predict(obs.numpy()[0], deterministic=False)[0][0] < 3
 
 
+def test_masking_is_skipped_only_without_padded_dims():
+    spread, listener = (MADDPG("MlpPolicy", env_id, **FAST).policy for env_id in (SPREAD, SPEAKER_LISTENER))
+    assert spread.actions_unpadded and not listener.actions_unpadded  # the speaker has 3 of 5 dims
+    actions = th.randn(4, 3, 5)
+    assert th.equal(spread.mask_actions(actions, spread.act_mask), actions * spread.act_mask)
+    masked = listener.mask_actions(th.randn(4, 2, 5), listener.act_mask)
+    assert (masked[:, 0, 3:] == 0).all() and (masked[:, 1] != 0).all()
+
+
 def test_actor_update_sees_own_action_in_own_slot_only():
     model = MADDPG("MlpPolicy", SPREAD, policy_kwargs=dict(critic_input="observations"), **FAST)
     policy = model.policy

@@ -299,7 +299,9 @@ class MADDPG(OffPolicyAlgorithm):
                 if self.target_policy_noise > 0 and policy.gaussian_exploration:  # TD3's target policy smoothing
                     noise = th.randn_like(next_actions) * self.target_policy_noise
                     noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
-                    next_actions = (next_actions + noise).clamp(-1.0, 1.0) * policy.act_mask[:, None]
+                    next_actions = policy.mask_actions(
+                        (next_actions + noise).clamp(-1.0, 1.0), policy.act_mask[:, None]
+                    )
                 next_actions = next_actions.transpose(0, 1)
                 if self.infer_policies:
                     next_actions = policy.inferred_joint_actions(

@@ -52,10 +52,10 @@ def _rest_of_critic(critic: BatchedMLP, hidden: th.Tensor, detach: bool = False)
     return hidden.squeeze(-1)
 
 
-def _simplex_in_action_scale(probabilities: th.Tensor, mask: th.Tensor) -> th.Tensor:
-    """Probability vectors in the [-1, 1] scale of the buffer and of ``tanh`` actions (padded dims zero);
-    SB3's ``predict`` maps them back to ``Box(0, 1)``."""
-    return (2.0 * probabilities - 1.0) * mask
+def _simplex_in_action_scale(probabilities: th.Tensor) -> th.Tensor:
+    """Probability vectors in the [-1, 1] scale of the buffer and of ``tanh`` actions; SB3's ``predict``
+    maps them back to ``Box(0, 1)``."""
+    return 2.0 * probabilities - 1.0
 
 
 class MADDPGPolicy(BasePolicy):
@@ -154,6 +154,8 @@ class MADDPGPolicy(BasePolicy):
         for i, dim in enumerate(self.agent_spec.act_dims):
             act_mask[i, :dim] = True
         self.register_buffer("act_mask", act_mask)
+        #: No agent has padded action dims, so masking them is skipped (``x * 1.0`` is ``x`` exactly).
+        self.actions_unpadded = bool(act_mask.all())
         self.register_buffer("agent_ids", th.eye(self.n_agents), persistent=False)
         if infer_policies:
             observers, others = opponent_models.agent_pairs(self.n_agents)
@@ -364,16 +366,23 @@ class MADDPGPolicy(BasePolicy):
         """
         mask = self.act_mask[:, None]
         if self.discrete or self.simplex_actions:
-            logits = outputs.masked_fill(~mask, MASKED_LOGIT)
-            sample = sample_gumbel_softmax(logits, temperature, estimator, **estimator_options)
-            return sample if self.discrete else _simplex_in_action_scale(sample, mask)
-        return th.tanh(outputs) * mask
+            sample = sample_gumbel_softmax(self.mask_logits(outputs, mask), temperature, estimator, **estimator_options)
+            return sample if self.discrete else self.mask_actions(_simplex_in_action_scale(sample), mask)
+        return self.mask_actions(th.tanh(outputs), mask)
 
     def buffer_actions(self, actions: th.Tensor) -> th.Tensor:
         """Replay-buffer actions to the critic's encoding ``(B, N, act_dim)``: one-hot or masked [-1, 1]."""
         if self.discrete:
             return F.one_hot(actions.long(), self.act_dim).to(th.float32)
-        return actions.view(-1, self.n_agents, self.act_dim) * self.act_mask
+        return self.mask_actions(actions.view(-1, self.n_agents, self.act_dim), self.act_mask)
+
+    def mask_actions(self, actions: th.Tensor, mask: th.Tensor) -> th.Tensor:
+        """``actions * mask``: padded action dims to zero (``mask``: ``act_mask`` shaped to broadcast)."""
+        return actions if self.actions_unpadded else actions * mask
+
+    def mask_logits(self, logits: th.Tensor, mask: th.Tensor) -> th.Tensor:
+        """Padded action dims' logits to ``MASKED_LOGIT`` (zero probability)."""
+        return logits if self.actions_unpadded else logits.masked_fill(~mask, MASKED_LOGIT)
 
     def critic_context(self, features: th.Tensor, states: th.Tensor | None) -> th.Tensor:
         """What each critic sees besides the actions, ``(N, B, context_dim)``."""
@@ -554,12 +563,12 @@ class MADDPGPolicy(BasePolicy):
         outputs = self.actor_outputs(self.actor, features, sub_policies).transpose(0, 1)
         if self.gaussian_exploration:
             # Exploration noise is added by the algorithm, as in SB3's TD3.
-            return th.tanh(outputs) * self.act_mask
-        logits = outputs.masked_fill(~self.act_mask, MASKED_LOGIT)
+            return self.mask_actions(th.tanh(outputs), self.act_mask)
+        logits = self.mask_logits(outputs, self.act_mask)
         if self.discrete:
             return logits.argmax(dim=-1) if deterministic else sample_categorical(logits)
         probabilities = logits.softmax(-1) if deterministic else sample_gumbel_softmax(logits, self.temperature)
-        return _simplex_in_action_scale(probabilities, self.act_mask)
+        return self.mask_actions(_simplex_in_action_scale(probabilities), self.act_mask)
 
     def set_training_mode(self, mode: bool) -> None:
         # SB3 calls this before every predict(): walking the module tree each env step costs more than the forward.
