@@ -498,13 +498,21 @@ class MADDPG(OffPolicyAlgorithm):
             or ``(n_rows, N)``); by default those of :meth:`set_sub_policies`, or drawn ones,
             redrawn where ``episode_start`` is set
         """
+        indices = None
         if self.n_sub_policies > 1:
             indices = self._sub_policies_for_predict(observation, episode_start, sub_policies)
-            self.policy.sub_policy_indices = th.as_tensor(indices, device=self.policy.device)
         elif sub_policies is not None:
             raise ValueError("sub_policies needs a policy ensemble: create the model with n_sub_policies > 1.")
-        self.policy.temperature = self.temperature  # simplex actions sample at the current (or loaded) temperature
+        self._prepare_policy_to_act(indices)
         return super().predict(observation, state, episode_start, deterministic)
+
+    def _prepare_policy_to_act(self, sub_policies: np.ndarray | None) -> None:
+        """What the policy acts with besides the observations: the current (or loaded) temperature of
+        simplex actions and, with ensembles, each agent's sub-policy."""
+        policy = self.policy
+        if sub_policies is not None:
+            policy.sub_policy_indices = th.as_tensor(sub_policies, device=policy.device)
+        policy.temperature = self.temperature
 
     def _sample_action(
         self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
@@ -517,11 +525,9 @@ class MADDPG(OffPolicyAlgorithm):
         """
         if self.num_timesteps < learning_starts:
             return super()._sample_action(learning_starts, action_noise, n_envs)
+        # SB3's collect_rollouts puts the policy in evaluation mode once per rollout, not per step.
+        self._prepare_policy_to_act(self._rollout_sub_policies if self.n_sub_policies > 1 else None)
         policy = self.policy
-        policy.set_training_mode(False)
-        if self.n_sub_policies > 1:  # act with the sub-policies drawn for the training envs
-            policy.sub_policy_indices = th.as_tensor(self._rollout_sub_policies, device=policy.device)
-        policy.temperature = self.temperature
         with th.no_grad():
             actions = policy._predict(th.as_tensor(self._last_obs, device=policy.device), deterministic=False)
         actions = actions.cpu().numpy().reshape((-1, *self.action_space.shape))
