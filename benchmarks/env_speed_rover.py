@@ -2,7 +2,7 @@
 
 A joint step is one ``step`` of the whole team in one world. The random actions are drawn in
 one batch before the clock starts, so the figure is the env's own cost. Cases: the PettingZoo
-parallel env at the seed's defaults, the same through the Gymnasium joint form
+parallel env at the rover paper's defaults, the same through the Gymnasium joint form
 (``gymnasium.make("sb3_maddpg/RoverDomain-v0")``), the reward variants that need counterfactual
 teams (D, D++), and the batched form: ``n_envs`` worlds in the same numpy calls, bare
 (``rover_domain_v0.batched_env``) and as SB3 steps it (``sb3_maddpg.make_vec_env``, with the

@@ -1,15 +1,15 @@
-"""The rover seed's experiment: learners on the full 40-value observation and on autoencoder latents.
+"""The rover paper's experiment: learners on the full 40-value observation and on autoencoder latents.
 
     python benchmarks/rover_autoencoder.py                       # the defaults below, about an hour of CPU
     python benchmarks/rover_autoencoder.py --latents 10 --timesteps 20000 --algos IDDPG   # a quick look
 
 In one run:
 
-1. random play on ``RoverDomain-v0`` (the seed's defaults) collects observations, which are
+1. random play on ``RoverDomain-v0`` (the paper's defaults) collects observations, which are
    de-duplicated and split 80/20;
-2. one autoencoder per latent size (5, 10, 20) is trained with the seed's recipe
+2. one autoencoder per latent size (5, 10, 20) is trained with the paper's recipe
    (:func:`~sb3_maddpg.common.autoencoder.train_autoencoder`), and its train and test L1 losses are kept;
-3. IDDPG (the seed's learner) and MADDPG train on the full observation and on each frozen
+3. IDDPG (the paper's learner) and MADDPG train on the full observation and on each frozen
    latent (``policy_kwargs=dict(observation_encoder=LatentEncoder...)``); MADDPG's critics see all
    agents' (encoded) observations, so both learners differ only in the critic's reach;
 4. every policy, and random rovers, is evaluated over 100 episodes without exploration noise.
@@ -18,10 +18,10 @@ Written under ``--out``: ``autoencoders.csv`` (the loss table), ``final.csv`` (o
 learner, input and seed, with the CPU seconds), ``curves.csv`` and ``pois_observed.png`` (the
 learning curves of POIs observed per episode), and the autoencoders as ``ae<latent>.pt``.
 
-The seed trains with 2x512 tanh networks and one update per step. On two CPU cores that
+The paper trains with 2x512 tanh networks and one update per step. On two CPU cores that
 costs tens of CPU minutes per run, so the default here is the package's fast preset (64x64
-networks, an update every 4 steps, batch 256) for ``--timesteps`` steps; ``--seed-networks``
-restores the seed's networks and hyperparameters.
+networks, an update every 4 steps, batch 256) for ``--timesteps`` steps; ``--paper-networks``
+restores the paper's networks and hyperparameters.
 """
 
 from __future__ import annotations
@@ -52,8 +52,8 @@ import matplotlib.pyplot as plt
 ENV_ID = "sb3_maddpg/RoverDomain-v0"
 ALGOS = {"IDDPG": IDDPG, "MADDPG": MADDPG}
 FAST = dict(FAST_HYPERPARAMS, gamma=0.99, exploration_noise=0.3)
-#: The seed's learner (issue #5): lr 1e-4, tau 1e-3, batch 512, noise 0.5, 2x512 tanh actor, branched critic.
-SEED = dict(
+#: The rover paper's learner (issue #5): lr 1e-4, tau 1e-3, batch 512, noise 0.5, 2x512 tanh actor, branched critic.
+PAPER = dict(
     learning_rate=1e-4,
     tau=1e-3,
     gamma=0.99,
@@ -63,7 +63,7 @@ SEED = dict(
     exploration_noise=0.5,
     noise_type="ornstein-uhlenbeck",
 )
-SEED_POLICY = dict(net_arch=dict(pi=[512, 512], qf=[]), activation_fn=nn.Tanh, critic_branch_size=512)
+PAPER_POLICY = dict(net_arch=dict(pi=[512, 512], qf=[]), activation_fn=nn.Tanh, critic_branch_size=512)
 METRICS = ["pois_observed", "global_reward", "return"]
 
 
@@ -97,8 +97,8 @@ def train_autoencoders(args: argparse.Namespace) -> list[dict[str, Any]]:
 
 
 def learner_kwargs(algo: str, inputs: str, args: argparse.Namespace) -> dict[str, Any]:
-    hyperparams = dict(SEED if args.seed_networks else FAST)
-    policy_kwargs: dict[str, Any] = dict(SEED_POLICY) if args.seed_networks else {}
+    hyperparams = dict(PAPER if args.paper_networks else FAST)
+    policy_kwargs: dict[str, Any] = dict(PAPER_POLICY) if args.paper_networks else {}
     if algo == "MADDPG":
         policy_kwargs["critic_input"] = "observations"
     if inputs != "full":
@@ -113,9 +113,9 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--timesteps", type=int, default=50_000, help="env steps per learner (1,000 episodes)")
     parser.add_argument("--ae-episodes", type=int, default=200, help="random episodes to collect observations from")
-    parser.add_argument("--ae-epochs", type=int, default=20, help="autoencoder epochs (the seed: 200)")
+    parser.add_argument("--ae-epochs", type=int, default=20, help="autoencoder epochs (the paper: 200)")
     parser.add_argument("--eval-every", type=int, default=5_000)
-    parser.add_argument("--seed-networks", action="store_true", help="the seed's 2x512 networks and settings")
+    parser.add_argument("--paper-networks", action="store_true", help="the paper's 2x512 networks and settings")
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/rover"))
     args = parser.parse_args()
     th.set_num_threads(1)

@@ -30,7 +30,7 @@ ENV_TABLE: dict[str, tuple[str, dict[str, Any]]] = {
     # Collaborative drawing on digit contours.
     "ImageTracing-v0": (f"{_ENVS}.drawing.image_drawing_v0:parallel_env", {"mode": "trace"}),
     "ImageFilling-v0": (f"{_ENVS}.drawing.image_drawing_v0:parallel_env", {"mode": "fill"}),
-    # PressurePlate, upstream layouts and the seed's timed-plate variant.
+    # PressurePlate, upstream layouts and the PressurePlate report's timed-plate variant.
     "PressurePlate-linear-4p-v0": (f"{_ENVS}.pressureplate.pressureplate_v0:parallel_env", {"layout": "linear-4p"}),
     "PressurePlate-linear-5p-v0": (f"{_ENVS}.pressureplate.pressureplate_v0:parallel_env", {"layout": "linear-5p"}),
     "PressurePlate-linear-6p-v0": (f"{_ENVS}.pressureplate.pressureplate_v0:parallel_env", {"layout": "linear-6p"}),

@@ -1,6 +1,6 @@
 """Collaborative drawing: MADDPG agents trace and fill an MNIST digit's contour.
 
-The seed's setup: 20 agents of radius 0.02, 25-step episodes, about 10,000 episodes. The
+Nataraj and Pai's setup: 20 agents of radius 0.02, 25-step episodes, about 10,000 episodes. The
 script trains one model per task, evaluates it beside random agents on the same 100
 episodes, and writes a picture of each (the last frame of one episode, trained beside
 random), a GIF per task, and ``results.json`` with the metrics and CPU seconds.
@@ -10,11 +10,11 @@ batch 256, lr 1e-3). ``--paper`` uses the MADDPG paper's (an update every 100 st
 1024, lr 1e-2): with 20 agents sharing one summed reward it did worse than random in our
 runs, and so did one update per episode at lr 1e-3 (see docs/results.rst).
 
-    python examples/drawing.py --episodes 1000           # 20 agents, both tasks, the seed's reward
+    python examples/drawing.py --episodes 1000           # 20 agents, both tasks, Nataraj and Pai's reward
     python examples/drawing.py --episodes 1000 --credit difference --share-parameters  # what learns at 20
     python examples/drawing.py --episodes 500 --agents 5 # a quick look
 
-With 20 agents every agent's reward carries the other 19 agents' distances (the seed's
+With 20 agents every agent's reward carries the other 19 agents' distances (Nataraj and Pai's
 summed shared term). ``--credit difference`` gives each agent its difference reward instead,
 its own ``-|D_i|`` (tracing) or ``D_i`` (filling): the same team objective, since the shared
 term is a sum over agents. ``--share-parameters`` trains one actor and one critic for all the
@@ -51,7 +51,7 @@ def parse_args() -> argparse.Namespace:
         "--credit",
         default="team",
         choices=["team", "difference"],
-        help="the env's credit option: the seed's shared term for everyone, or each agent's difference reward",
+        help="the env's credit option: Nataraj and Pai's shared term for everyone, or each agent's difference reward",
     )
     parser.add_argument("--share-parameters", action="store_true", help="one actor and one critic for all agents")
     parser.add_argument("--seed", type=int, default=0)

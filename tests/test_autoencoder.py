@@ -103,7 +103,7 @@ def test_normalisation_lives_in_the_encoder():
 # -- training ---------------------------------------------------------------------------------------
 def test_training_reduces_the_loss_and_reports_both_losses():
     rows = collect_observations(small_rover_env(rover_spawn="uniform"), n_episodes=20, seed=0)
-    # A larger step than the seed's 1e-4 so that a few epochs get past the initial plateau.
+    # A larger step than the rover paper's 1e-4 so that a few epochs get past the initial plateau.
     result = train_autoencoder(rows, latent_dim=10, epochs=8, learning_rate=1e-3, seed=0)
     assert len(result.train_loss) == len(result.test_loss) == 8
     assert result.train_loss[-1] < 0.85 * result.train_loss[0]
@@ -119,7 +119,7 @@ def test_training_reduces_the_loss_and_reports_both_losses():
     assert evaluate_autoencoder(result.autoencoder, test) == pytest.approx(direct, rel=1e-5)
 
 
-def test_training_defaults_are_the_seeds():
+def test_training_defaults_are_the_rover_papers():
     rows = np.random.default_rng(0).random((100, 40)).astype(np.float32)
     result = train_autoencoder(rows, epochs=1, device="auto")
     config = result.config

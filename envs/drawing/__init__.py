@@ -1,4 +1,4 @@
-"""Collaborative drawing on digit contours: image tracing and image filling (seed 001)."""
+"""Collaborative drawing on digit contours: image tracing and image filling (Nataraj and Pai 2019)."""
 
 from sb3_maddpg.envs.drawing.digits import (
     ContourError,

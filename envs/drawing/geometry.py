@@ -1,6 +1,6 @@
 """Signed distance to a polygon and contour coverage, for many points at once (pure numpy).
 
-The signed distance ``D(C, A)`` of the seed is ``> 0`` inside the contour, ``< 0`` outside and
+The signed distance ``D(C, A)`` of Nataraj and Pai is ``> 0`` inside the contour, ``< 0`` outside and
 ``0`` on an edge; its magnitude is the distance to the nearest edge. It equals
 ``cv2.pointPolygonTest(contour, (x, y), measureDist=True)`` but is computed for all agents in
 one pass: point-to-segment distances over every (agent, edge) pair, and an even-odd crossing

@@ -1,4 +1,4 @@
-"""Collaborative drawing: agents trace or fill the contour of a digit (seed 001, Nataraj and Pai 2019).
+"""Collaborative drawing: agents trace or fill the contour of a digit (Nataraj and Pai 2019).
 
 Each episode draws a digit image, turns its largest contour into a polygon landmark and drops
 the agents uniformly in ``[-1, 1]^2``. The agents move with the particle physics of the
@@ -48,17 +48,17 @@ _GOOD_COLOR = (40, 170, 70)
 class ImageDrawingEnv(ParallelEnv):
     """Agents cooperate to trace (``mode="trace"``) or fill (``mode="fill"``) a digit's contour.
 
-    :param n_agents: number of agents (the seed used 20)
+    :param n_agents: number of agents (Nataraj and Pai used 20)
     :param mode: ``"trace"`` (reward ``-sum |D| - t``) or ``"fill"`` (reward ``sum D - t``)
     :param agent_radius: radius of each agent (also its collision size)
     :param max_cycles: steps per episode; every agent is truncated after this many
     :param continuous_actions: mpe2's ``Box(0, 1, (5,))`` actions if true, else ``Discrete(5)``
-    :param local_ratio: ``None`` for the seed's reward ``shared + local``; a float in ``[0, 1]``
+    :param local_ratio: ``None`` for Nataraj and Pai's reward ``shared + local``; a float in ``[0, 1]``
         for ``(1 - local_ratio) * shared + local_ratio * local`` (mpe2's simple_spread knob)
-    :param credit: ``"team"`` (the seed): every agent gets the shared term; ``"difference"``: agent i
+    :param credit: ``"team"`` (Nataraj and Pai): every agent gets the shared term; ``"difference"``: agent i
         gets its difference reward of it, ``-|D_i|`` or ``D_i`` (the shared term is a sum over
         agents), which sums to the same team objective with less noise per agent
-    :param spread_penalty: weight of the spreading penalty against clustering (0: off, the seed)
+    :param spread_penalty: weight of the spreading penalty against clustering (0: off, as in Nataraj and Pai)
     :param spread_radius: agents closer than this crowd each other (linear in the gap)
     :param n_neighbors: how many nearest other agents each agent observes (capped at ``n_agents - 1``)
     :param coverage_radius: a contour point counts as covered within this distance of an agent
@@ -186,7 +186,7 @@ class ImageDrawingEnv(ParallelEnv):
             raise ValueError(f"max_cycles must be at least 1, got {max_cycles}.")
         if local_ratio is not None and not 0.0 <= local_ratio <= 1.0:
             raise ValueError(
-                f"local_ratio is a proportion in [0, 1] (or None for the seed's reward), got {local_ratio}."
+                f"local_ratio is a proportion in [0, 1] (or None for Nataraj and Pai's reward), got {local_ratio}."
             )
         if n_neighbors < 0:
             raise ValueError(f"n_neighbors must be non-negative, got {n_neighbors}.")

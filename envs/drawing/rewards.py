@@ -1,12 +1,12 @@
 """Rewards and metrics of the drawing tasks, as pure functions of signed distances and agent distances.
 
-The seed's rewards (every agent gets the shared term, plus its own collision penalty):
+Nataraj and Pai's rewards (every agent gets the shared term, plus its own collision penalty):
 
 - tracing: ``r_i = -sum_j |D_j| - t_i``;
 - filling: ``r_i = sum_j D_j - t_i``;
 
 where ``D_j`` is agent j's signed distance to the contour and ``t_i`` the number of *other*
-agents that agent i overlaps. The optional spreading penalty (the seed's proposal against
+agents that agent i overlaps. The optional spreading penalty (Nataraj and Pai's proposal against
 clustering) adds ``-w * sum_{j != i} max(0, 1 - d_ij / spread_radius)`` to the local term.
 """
 
@@ -72,7 +72,7 @@ def local_penalty(collisions: np.ndarray, crowd: np.ndarray | None = None, sprea
 def agent_rewards(shared: float | np.ndarray, local: np.ndarray, local_ratio: float | None = None) -> np.ndarray:
     """Combine the shared (a scalar, or one difference reward per agent) and the local terms.
 
-    :param local_ratio: ``None`` (the seed): ``shared + local``; a float in ``[0, 1]`` (mpe2's
+    :param local_ratio: ``None`` (Nataraj and Pai): ``shared + local``; a float in ``[0, 1]`` (mpe2's
         simple_spread convention): ``(1 - local_ratio) * shared + local_ratio * local``
     """
     if local_ratio is None:

@@ -2,7 +2,7 @@
 
 - :mod:`.pressureplate_v0`: upstream's rules (uoe-agents/pressureplate, MIT, Trevor McInroe 2021;
   see ``LICENSE-pressureplate``), ported to the current PettingZoo API with its observation bugs fixed.
-- :mod:`.pressureplate_timed_v0`: the seed report's timed-plate variant.
+- :mod:`.pressureplate_timed_v0`: the timed-plate variant of the PressurePlate course report.
 
 The grid core (:mod:`.core`), layouts (:mod:`.layouts`), observations (:mod:`.sensors`), rewards and
 metrics (:mod:`.rewards`), map analysis (:mod:`.geometry`) and drawing (:mod:`.rendering`) are kept

@@ -1,7 +1,7 @@
-"""The seed report's timed PressurePlate variant as a PettingZoo ``ParallelEnv``.
+"""The PressurePlate report's timed variant as a PettingZoo ``ParallelEnv``.
 
 From "Analysis of Collaborative Learning Through Different MARL Algorithms in PressurePlate"
-(seed 002), built on the upstream rules (uoe-agents/pressureplate, MIT, Trevor McInroe 2021):
+(a course report), built on the upstream rules (uoe-agents/pressureplate, MIT, Trevor McInroe 2021):
 
 - a plate keeps its door open for an agent-specific number of steps after the agent steps off
   it: agents 0 and 1 use plate 1 for 5 and 12 steps, agents 2 and 3 plate 2 for 17 and 5 steps
@@ -13,7 +13,7 @@ From "Analysis of Collaborative Learning Through Different MARL Algorithms in Pr
   long-holding agent of each pair can get through its own door in time;
 - each agent observes one layer of cell codes (``m x m``, ``m = 2 * (sensor_range // 2) + 1``)
   then its ``y``, ``x`` and hold duration: ``m^2 + 3`` values (28 for the default range 4);
-- the reward is the seed's list of shaped terms, each with a weight
+- the reward is the report's list of shaped terms, each with a weight
   (:class:`~sb3_maddpg.envs.pressureplate.rewards.TimedRewardWeights`).
 
 Movement, blocking and the shuffled move order are upstream's (see :mod:`.core`).
@@ -51,8 +51,8 @@ from sb3_maddpg.envs.pressureplate.sensors import (
     window_size,
 )
 
-#: Per agent: (plate index, hold steps). Plate 1 of the seed is index 0, plate 2 index 1.
-SEED_PLATE_ACCESS: tuple[tuple[int, int], ...] = ((0, 5), (0, 12), (1, 17), (1, 5))
+#: Per agent: (plate index, hold steps). Plate 1 of the report is index 0, plate 2 index 1.
+REPORT_PLATE_ACCESS: tuple[tuple[int, int], ...] = ((0, 5), (0, 12), (1, 17), (1, 5))
 #: ``(step, fraction)``: by that step an agent should be within ``fraction * d_max`` of the goal zone.
 DEFAULT_CHECKPOINTS: tuple[tuple[int, float], ...] = ((150, 2 / 3), (300, 1 / 3))
 
@@ -62,7 +62,7 @@ class PressurePlateTimedEnv(PlateEnvBase):
 
     :param layout: a :class:`~sb3_maddpg.envs.pressureplate.layouts.Layout`, a text map (rows of
         :meth:`~sb3_maddpg.envs.pressureplate.layouts.Layout.from_ascii` symbols), or ``None`` for the
-        seed's 28x14 map
+        report's 28x14 map
     :param plate_access: per agent ``(plate, hold_steps)`` (plate index from 0, or ``None`` for an
         agent that presses no plate); the number of agents is its length
     :param reward_weights: the shaped terms' weights, as
@@ -80,7 +80,7 @@ class PressurePlateTimedEnv(PlateEnvBase):
     def __init__(
         self,
         layout: Layout | Sequence[str] | None = None,
-        plate_access: Sequence[tuple[int | None, int]] = SEED_PLATE_ACCESS,
+        plate_access: Sequence[tuple[int | None, int]] = REPORT_PLATE_ACCESS,
         reward_weights: TimedRewardWeights | dict[str, float] | None = None,
         checkpoints: Sequence[tuple[int, float]] = DEFAULT_CHECKPOINTS,
         sensor_range: int = 4,

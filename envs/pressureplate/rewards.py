@@ -10,7 +10,7 @@ the bottom (room 0, where everyone starts) to the top (room ``n_rooms - 1``, the
 - The README's version: ``-L1 / 10`` in the target's room, elsewhere minus the number of rooms
   between the agent and its target's room.
 
-The timed variant's shaped terms (:func:`timed_reward_terms`) follow the seed report's list; the
+The timed variant's shaped terms (:func:`timed_reward_terms`) follow the PressurePlate report's list; the
 environment weighs and sums them.
 """
 

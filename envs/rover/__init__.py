@@ -1,4 +1,4 @@
-"""The tightly coupled rover domain (seed 003): ``rover_domain_v0`` with its sensors and rewards.
+"""The tightly coupled rover domain (Agogino and Tumer 2008): ``rover_domain_v0`` with its sensors and rewards.
 
 ``rover_domain_v0`` exposes ``env`` (AEC), ``raw_env``, ``parallel_env`` and ``batched_env``
 (``n_envs`` worlds stepped in the same numpy calls, :mod:`.batch`). The pure sensor and reward

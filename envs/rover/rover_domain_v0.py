@@ -1,9 +1,9 @@
-"""The rover domain (seed 003): rovers that must observe POIs together, as a PettingZoo ParallelEnv.
+"""The rover domain (Agogino and Tumer 2008): rovers that must observe POIs together, as a PettingZoo ParallelEnv.
 
 ``n_rovers`` rovers start near the centre of a ``width x height`` world; ``n_pois`` POIs are
 placed at random away from the centre. Each step every rover moves by its action ``(dx, dy)``
 (each in ``[-1, 1]``, times ``max_step``), clipped to the world. A POI is observed when at least
-``coupling`` rovers are within ``activation_distance`` of it at once (tight coupling). The seed's
+``coupling`` rovers are within ``activation_distance`` of it at once (tight coupling). The rover paper's
 defaults: 30x30, 4 rovers, 10 POIs, coupling 2, activation distance 4, observation radius 20,
 18 sectors (a 40-value observation), 50 steps, the global reward G handed out per step.
 
@@ -50,7 +50,7 @@ class RoverDomainEnv(ParallelEnv):
         so off-policy learners see a reward every step; ``"final"``: the episode reward on the last step only
     :param poi_values: one value for every POI, or one per POI (all > 0)
     :param rover_spawn: ``"centre"``: rovers start uniformly within ``rover_spawn_radius`` of the centre (the
-        seed's training setting); ``"uniform"``: anywhere in the world (the seed's autoencoder data)
+        paper's training setting); ``"uniform"``: anywhere in the world (the paper's autoencoder data)
     :param rover_spawn_radius: radius of the ``"centre"`` start disk
     :param poi_min_center_distance: POIs are placed uniformly in the world at least this far from the centre
     :param rover_positions: fixed ``(n_rovers, 2)`` start positions instead of random ones

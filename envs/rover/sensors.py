@@ -4,14 +4,14 @@ Each rover sees the world through ``n_sectors`` equal angular sectors centred on
 (angles counter-clockwise from the +x axis, in ``[0, 360)``). Per sector it senses two
 channels, the other rovers and the POIs, and it also senses its distance to the four walls.
 The observation is ``[rover sectors (n_sectors), POI sectors (n_sectors), walls (4)]``, the
-seed's layout (40 values with 18 sectors).
+rover paper's layout (40 values with 18 sectors).
 
 A detected object contributes ``weight / max(d, min_distance) ** distance_power`` (weight 1
 for a rover, the POI's value for a POI), and the sector's reading combines the contributions
 of the objects within the observation radius (``d <= observation_radius``) by one of the
 :data:`SENSOR_MODELS`:
 
-- ``"summed"``: their sum (the seed's sensor);
+- ``"summed"``: their sum (the rover paper's sensor);
 - ``"density"``: their mean (0 for an empty sector);
 - ``"closest"``: the contribution of the closest one.
 """

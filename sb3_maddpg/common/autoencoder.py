@@ -1,6 +1,6 @@
-"""Observation autoencoders: compress each agent's observation to a small latent (seed 003).
+"""Observation autoencoders: compress each agent's observation to a small latent (the rover paper's method).
 
-The seed pretrains an autoencoder on observations from random play, then feeds the encoder's
+The rover paper pretrains an autoencoder on observations from random play, then feeds the encoder's
 latent to each agent's actor and critic instead of the raw observation. The pieces:
 
 - :func:`collect_observations`: random play on any PettingZoo ``ParallelEnv``, every agent's
@@ -41,7 +41,7 @@ import numpy as np
 import torch as th
 from torch import nn
 
-#: The seed's encoder widths between the input and the latent; the decoder mirrors them.
+#: The rover paper's encoder widths between the input and the latent; the decoder mirrors them.
 DEFAULT_HIDDEN_DIMS: tuple[int, ...] = (1024, 256, 64, 32)
 _FILE_FORMAT = "sb3_maddpg.observation_autoencoder"
 _FILE_VERSION = 1
@@ -172,7 +172,7 @@ class ObservationEncoder(nn.Module):
     """Observations ``(..., in_dim)`` to latents ``(..., latent_dim)``.
 
     :param in_dim: observation size
-    :param latent_dim: latent size (the seed tries 5, 10 and 20)
+    :param latent_dim: latent size (the rover paper tries 5, 10 and 20)
     :param hidden_dims: widths between input and latent
     :param negative_slope: LeakyReLU slope
     :param input_shift: subtracted from the input before the network (default 0); a buffer
@@ -467,20 +467,20 @@ def train_autoencoder(
     autoencoder: ObservationAutoencoder | None = None,
     verbose: int = 0,
 ) -> AutoencoderTrainingResult:
-    """Train an observation autoencoder with the seed's recipe.
+    """Train an observation autoencoder with the rover paper's recipe.
 
     :param observations: ``(n, obs_dim)`` rows (de-duplicated and split here), or a ready ``(train, test)`` pair
-    :param latent_dim: latent size (5, 10 or 20 in the seed)
+    :param latent_dim: latent size (5, 10 or 20 in the rover paper)
     :param epochs: passes over the training rows, reshuffled every epoch
     :param batch_size: rows per gradient step
     :param learning_rate: Adam's learning rate
     :param weight_decay: Adam's (L2) weight decay
-    :param adam_betas: Adam's betas; the seed lists "momentum 0.5", read here as beta1
+    :param adam_betas: Adam's betas; the rover paper lists "momentum 0.5", read here as beta1
     :param hidden_dims: encoder widths between input and latent
     :param negative_slope: LeakyReLU slope
     :param normalize: standardise each input value with the training rows' mean and std (kept in the
-        encoder, so it applies to the policy's observations too); the seed does not
-    :param remove_duplicates: drop repeated rows before splitting (the seed does)
+        encoder, so it applies to the policy's observations too); the rover paper does not
+    :param remove_duplicates: drop repeated rows before splitting (the rover paper does)
     :param test_fraction: share of rows held out
     :param seed: seeds the split, the initial weights and the shuffling
     :param device: torch device, or ``"auto"`` (CUDA when available)

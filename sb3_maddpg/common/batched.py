@@ -85,7 +85,7 @@ class BatchedMLP(nn.Sequential):
 class BranchedCritic(nn.Module):
     """A critic with separate state and action branches, concatenated before the head.
 
-    The rover seed's critic: ``tanh(W_s s)`` and ``tanh(W_a a)`` (``branch_size`` each),
+    The rover paper's critic: ``tanh(W_s s)`` and ``tanh(W_a a)`` (``branch_size`` each),
     concatenated, then ``hidden_sizes`` and a scalar output.
 
     :param n_members: number of independent critics

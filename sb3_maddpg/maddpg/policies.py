@@ -73,7 +73,7 @@ class MADDPGPolicy(BasePolicy):
     :param net_arch: hidden sizes, a list for both networks or ``dict(pi=[...], qf=[...])``
     :param activation_fn: activation between hidden layers
     :param critic_branch_size: when set, each critic has separate state and action branches of
-        this width, concatenated before ``qf`` (the rover seed's critic)
+        this width, concatenated before ``qf`` (the rover paper's critic)
     :param critic_input: what the centralised critic sees besides the actions: ``"observations"``
         (all agents' observations, the paper's ``x``), ``"state"`` (the env's global state) or
         ``"auto"`` (the state when the env offers one)

@@ -1,6 +1,6 @@
 """The MADDPG paper's training settings, importable without rl-zoo3.
 
-The values of the authors' released code (Lowe et al., 2017; see the project's REFERENCES):
+The values of the authors' released code (Lowe et al., 2017; see docs/bibliography.rst):
 Adam at 1e-2, gamma 0.95, tau 0.01, batches of 1024 transitions, one gradient step every 100
 env steps after 1024 x 25 = 25,600 warm-up transitions, 2 x 64 ReLU networks, gradient-norm
 clip 0.5, an L2 penalty of 1e-3 on the actors' pre-activation outputs, the soft Gumbel-softmax

@@ -1,4 +1,4 @@
-"""The seed's timed PressurePlate variant: layout, timers, blocking, success, shaped rewards, API conformance."""
+"""The PressurePlate report's timed variant: layout, timers, blocking, success, shaped rewards, API conformance."""
 
 from __future__ import annotations
 
@@ -44,7 +44,7 @@ def step_all(env, actions: list[int]):
 
 
 # -- the layout ------------------------------------------------------------------------------
-def test_default_layout_is_the_seeds_28x14_with_two_plate_door_pairs():
+def test_default_layout_is_the_reports_28x14_with_two_plate_door_pairs():
     layout = timed_layout()
     assert (layout.height, layout.width) == (28, 14) and len(TIMED_MAP) == 28
     assert layout.n_doors == 2 and layout.plates == (PLATE_1, PLATE_2) and layout.n_starts == 4

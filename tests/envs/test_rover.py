@@ -161,7 +161,7 @@ def test_sector_readings_density_and_closest():
     assert closest[19] == pytest.approx(3.0 / 4.0)
     far_first = sensors.rover_observations(rovers, pois[::-1], values[::-1], 40.0, 40.0, sensor_model="closest")[0]
     assert far_first[19] == pytest.approx(3.0 / 4.0)
-    # The seed's written form 1 / L: distance_power 1.
+    # The rover paper's written form 1 / L: distance_power 1.
     linear = sensors.rover_observations(rovers, pois, values, 40.0, 40.0, distance_power=1.0)[0]
     assert linear[19] == pytest.approx(3.0 / 2.0 + 2.0 / 4.0)
 
@@ -196,7 +196,7 @@ def test_joint_form_passes_the_checkers():
     assert isinstance(pettingzoo.make("parallel", ENV_ID, reward="dpp"), RoverDomainEnv)
 
 
-def test_defaults_follow_the_seed():
+def test_defaults_follow_the_rover_paper():
     env = parallel_env()
     assert env.possible_agents == ["rover_0", "rover_1", "rover_2", "rover_3"]
     assert env.observation_space("rover_0").shape == (40,)

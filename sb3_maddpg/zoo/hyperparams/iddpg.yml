@@ -71,10 +71,10 @@ sb3_maddpg/SimpleTag-v0:
 sb3_maddpg/SimpleCrypto-v0:
   <<: *mpe
 
-# Collaborative drawing with the seed's 20 agents, the settings of `examples/drawing.py --credit
+# Collaborative drawing with Nataraj and Pai's 20 agents, the settings of `examples/drawing.py --credit
 # difference` (docs/results.rst: 1,000 episodes beat random agents on every task metric). Each agent
 # is credited with its difference reward, its own -|D_i| (tracing) or D_i (filling), which sums to
-# the seed's shared term; with the shared term itself 1,000 episodes did not beat random agents.
+# Nataraj and Pai's shared term; with the shared term itself 1,000 episodes did not beat random agents.
 # MADDPG's critics see the env's global state (critic_input "auto").
 sb3_maddpg/ImageTracing-v0: &drawing
   <<: *mpe
@@ -114,13 +114,13 @@ sb3_maddpg/PressurePlate-linear-6p-v0:
   <<: *pressureplate
   n_timesteps: !!float 4e6
 
-# The timed-plate seed anneals the Gumbel-softmax temperature.
+# The PressurePlate report anneals the Gumbel-softmax temperature.
 sb3_maddpg/PressurePlateTimed-v0:
   <<: *pressureplate
   gumbel_temperature: lin_1.0_0.5
 
-# Rover domain, the seed's learners: 2x512 tanh actors, critics with 512-wide tanh state and
-# action branches, lr 1e-4, tau 1e-3, gamma 0.99, batch 512, noise 0.5 (the seed's noise is
+# Rover domain, the rover paper's learners: 2x512 tanh actors, critics with 512-wide tanh state and
+# action branches, lr 1e-4, tau 1e-3, gamma 0.99, batch 512, noise 0.5 (the paper's noise is
 # Ornstein-Uhlenbeck: rl-zoo3 reserves `noise_type`, so it is Gaussian here), 50-step episodes.
 sb3_maddpg/RoverDomain-v0:
   n_timesteps: !!float 1e6
