@@ -8,6 +8,10 @@ scalar team reward, and keeps everything per-agent in ``info``:
 - ``info["agent_terminations"]`` / ``info["agent_truncations"]``: ``bool (n_agents,)``;
 - ``info["metrics"]``: the env's task metrics (from its agents' infos), when it has any;
 - ``info["agent_episode_returns"]``: on the last step of an episode, each agent's return;
+- ``info["is_success"]``: on the last step of an episode, where the env names its success metric
+  (``success_metric``, a key of its metrics): whether that metric is non-zero (SB3's
+  ``EvalCallback`` reports its mean as ``eval/success_rate``, rl-zoo3's ``plot_train -y success``
+  reads it from the monitor files);
 - ``info["state"]`` / ``info["next_state"]``: the global state before and after the step,
   when the env offers one (``state_space`` and ``state()``).
 
@@ -132,6 +136,8 @@ class JointEnv(gym.Env):
         self._cache_layouts()
         self.metadata = dict(getattr(env, "metadata", {}))
         self.render_mode = getattr(env, "render_mode", None)
+        #: The metric whose final value is the episode's success (``info["is_success"]``), or ``None``.
+        self.success_metric: str | None = getattr(env, "success_metric", None)
         self._returns = np.zeros(self.agent_spec.n_agents, dtype=np.float64)
         self._state: np.ndarray | None = None
 
@@ -320,6 +326,8 @@ class JointEnv(gym.Env):
             info["next_state"] = self._state.copy()
         if done:
             info["agent_episode_returns"] = self._returns.astype(np.float32)
+            if self.success_metric is not None:
+                info["is_success"] = success_of(metrics, self.success_metric)
         if self.team_reward == "mean":
             team /= len(agents)
         return self._stack_obs(obs), team, terminated, done and not terminated, info
@@ -329,6 +337,16 @@ class JointEnv(gym.Env):
 
     def close(self) -> None:
         self.par_env.close()
+
+
+def success_of(metrics: Mapping[str, float] | None, success_metric: str) -> bool:
+    """The episode's success: whether its metric ``success_metric`` is non-zero at the last step."""
+    if metrics is None or success_metric not in metrics:
+        raise KeyError(
+            f"The env names success_metric={success_metric!r}, which is not among its metrics "
+            f"{sorted(metrics or {})}: name one of them, or None."
+        )
+    return bool(metrics[success_metric])
 
 
 def make_joint_env(

@@ -109,6 +109,9 @@ class MPEMetricsEnv(ParallelEnv):
     tracker_class: ClassVar[type[MetricTracker]]
     #: this env's name (``metadata["name"]``)
     env_name: ClassVar[str]
+    #: the metric whose last value is the episode's success (``info["is_success"]`` of the joint
+    #: env), where the paper defines one; ``None`` where it reports no success
+    success_metric: ClassVar[str | None] = None
 
     def __init__(
         self,

@@ -80,6 +80,8 @@ class raw_env(MPEMetricsEnv):
     mpe2_parallel_env = staticmethod(simple_adversary_v3.parallel_env)
     tracker_class = AdversaryMetrics
     env_name = "simple_adversary_v0"
+    # The paper's good-agent success (the adversary's is the metric adversary_success).
+    success_metric = "good_success"
 
     def __init__(
         self,

@@ -71,6 +71,8 @@ class raw_env(MPEMetricsEnv):
     mpe2_parallel_env = staticmethod(simple_crypto_v3.parallel_env)
     tracker_class = CryptoMetrics
     env_name = "simple_crypto_v0"
+    # Bob's success: his last message decodes to the goal.
+    success_metric = "bob_correct"
 
 
 parallel_env = raw_env

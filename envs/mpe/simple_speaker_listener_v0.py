@@ -74,6 +74,8 @@ class raw_env(MPEMetricsEnv):
     mpe2_parallel_env = staticmethod(simple_speaker_listener_v4.parallel_env)
     tracker_class = SpeakerListenerMetrics
     env_name = "simple_speaker_listener_v0"
+    # The paper's "reaches the target": the contact reading, the one docs/results.rst compares.
+    success_metric = "target_touched"
 
 
 parallel_env = raw_env

@@ -33,6 +33,8 @@ class PlateEnvBase(ParallelEnv):
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 10, "is_parallelizable": True}
+    #: the metric whose last value is the episode's success (``info["is_success"]`` of the joint env)
+    success_metric: str | None = "success"
 
     def __init__(
         self,

@@ -11,7 +11,8 @@ the joint ``observation_space`` / ``action_space``, ``worlds`` (one env per worl
 :class:`BatchedVecEnv` gives SB3 what :class:`~sb3_maddpg.envs.JointEnv` behind a ``Monitor`` and a
 ``DummyVecEnv`` would: the scalar team reward, automatic resets with ``terminal_observation``, and
 in each ``info`` the per-agent rewards, terminations, truncations, metrics, global states, and at
-an episode's end ``agent_episode_returns`` and Monitor's ``episode`` record.
+an episode's end ``agent_episode_returns``, ``is_success`` (where the env names a success metric) and
+Monitor's ``episode`` record.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
-from sb3_maddpg.envs.joint_env import TEAM_REWARDS, load_entry_point
+from sb3_maddpg.envs.joint_env import TEAM_REWARDS, load_entry_point, success_of
 from sb3_maddpg.envs.registration import BATCHED_ENV_TABLE, NAMESPACE
 
 
@@ -47,6 +48,8 @@ class BatchedVecEnv(VecEnv):
         self.render_mode = batch.render_mode
         self.metadata = batch.metadata
         self._has_state = self.agent_spec.state_dim is not None
+        # The batch's own, else its worlds' (the single envs): the metric behind info["is_success"].
+        self.success_metric = getattr(batch, "success_metric", getattr(batch.worlds[0], "success_metric", None))
         self._actions: np.ndarray | None = None
         self._returns = np.zeros((self.num_envs, self.agent_spec.n_agents))
         self._lengths = np.zeros(self.num_envs, dtype=np.int64)
@@ -118,6 +121,8 @@ class BatchedVecEnv(VecEnv):
                     "t": round(now - self._starts[i], 6),
                 }
                 info["terminal_observation"] = observations[i].copy()
+                if self.success_metric is not None:
+                    info["is_success"] = success_of(info["metrics"], self.success_metric)
             # The batch returns new observation arrays every step: the ended rows can be overwritten.
             observations[dones] = self.batch.reset(worlds=dones)[dones]
             self._returns[dones] = 0.0
