@@ -8,16 +8,19 @@ import argparse
 import importlib.metadata
 import os
 import pickle
+import re
 import subprocess
 import sys
 import uuid
 
 import gymnasium as gym
+import numpy as np
 import optuna
 import pytest
 import rl_zoo3.utils
 import yaml
 from rl_zoo3.exp_manager import ExperimentManager
+from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
 from torch import nn
 
 from sb3_maddpg import IDDPG, MADDPG
@@ -44,13 +47,18 @@ def run_folders(log_folder, algo="maddpg"):
 
 # -- the YAML files --------------------------------------------------------------------------------------
 @pytest.mark.parametrize("algo", ["maddpg", "iddpg"])
-def test_yaml_covers_every_env_and_avoids_zoo_noise(algo):
+def test_yaml_covers_every_env_and_logs_success_where_the_env_has_it(algo):
     entries = read_yaml(algo)
     assert set(entries) == {*env_ids(), "paper"}
     for name, entry in entries.items():
-        # rl-zoo3 would build this noise with action_space.shape[0] = n_agents: wrong for joint actions.
-        assert not {"noise_type", "noise_std"} & set(entry), name
         assert entry["policy"] == "MlpPolicy" and entry["n_timesteps"] > 0, name
+        if name == "paper":
+            assert "monitor_kwargs" not in entry  # a preset for every env, with or without success
+            continue
+        # Monitor raises on an info keyword an env does not set: is_success only where the env sets it.
+        has_success = gym.make(name).unwrapped.success_metric is not None
+        expected = {"info_keywords": ("is_success",)} if has_success else None
+        assert (eval(entry["monitor_kwargs"]) if "monitor_kwargs" in entry else None) == expected, name
 
 
 @pytest.mark.parametrize("algo", ["maddpg", "iddpg"])
@@ -364,3 +372,102 @@ def fresh_postgres_database():
 @pytest.mark.postgres
 def test_two_processes_share_a_postgres_study(tmp_path, fresh_postgres_database):
     _two_workers_share_one_study(tmp_path, fresh_postgres_database)
+
+
+# -- metrics, noise and rl-zoo3's internals ------------------------------------------------------------
+SPEAKER = "sb3_maddpg/SimpleSpeakerListener-v0"
+SPEAKER_DASHED = "sb3_maddpg-SimpleSpeakerListener-v0"
+
+
+def test_cli_evaluates_once_with_the_task_metrics_and_plots_them(tmp_path, monkeypatch, capsys):
+    import matplotlib.pyplot as plt
+
+    from sb3_maddpg.common import callbacks
+
+    calls = []
+    real_evaluate = callbacks.evaluate_policy
+    monkeypatch.setattr(callbacks, "evaluate_policy", lambda *a, **k: calls.append(1) or real_evaluate(*a, **k))
+    logs = tmp_path / "logs"
+    zoo("train", "--env", SPEAKER, "-f", logs, "-n", 150, "--eval-freq", 75, "--eval-episodes", 2, "--seed", 0,
+        "-params", *TINY)  # fmt: skip
+    assert len(calls) == 2  # rl-zoo3's EvalCallback is ours: one evaluation per --eval-freq, not two
+    assert "target_touched=" in capsys.readouterr().out
+    (run,) = (logs / "maddpg").glob(f"{SPEAKER_DASHED}_*")
+    log = np.load(run / "evaluations.npz")
+    assert list(log["timesteps"]) == [75, 150]
+    for key in ("results", "successes", "target_touched", "target_distance"):
+        assert log[key].shape == (2, 2), key
+    header = (run / "0.monitor.csv").read_text().splitlines()[1]
+    assert header.split(",")[-1] == "is_success"  # monitor_kwargs of the YAML entry
+
+    out = tmp_path / "plots"
+    zoo("plot_train", "-a", "maddpg", "-e", SPEAKER, "-f", logs, "-y", "success", "-w", 2,
+        "--save-figure", out / "success.png")  # fmt: skip
+    zoo("all_plots", "-a", "maddpg", "-e", SPEAKER, "-f", logs, "-k", "target_touched", "-o", out / "touched",
+        "--no-display", "--save-figure", out / "touched.png")  # fmt: skip
+    plt.close("all")
+    with open(out / "touched.pkl", "rb") as file:
+        (curve,) = pickle.load(file)[SPEAKER_DASHED].values()
+    np.testing.assert_allclose(curve["mean"], log["target_touched"].mean(axis=1))
+    assert (out / "success.png").read_bytes()[:4] == b"\x89PNG" and (out / "touched.png").is_file()
+
+
+def _manager(tmp_path, env_id, **kwargs):
+    return ExperimentManager(
+        argparse.Namespace(), "maddpg", env_id, str(tmp_path / "logs"), n_timesteps=60, eval_freq=-1,
+        config=str(registration.hyperparams_file("maddpg")), seed=0, log_interval=-1, verbose=0, **kwargs,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("noise_type", ["normal", "ornstein-uhlenbeck"])
+def test_zoo_noise_keys_give_noise_shaped_per_agent(tmp_path, noise_type):
+    registration.register()
+    hyperparams = {"noise_type": noise_type, "noise_std": 0.3, "learning_starts": 20, "buffer_size": 200}
+    model, saved = _manager(tmp_path, ENV, hyperparams=hyperparams).setup_experiment()
+    shape = model.action_space.shape  # (3 agents, 5)
+    assert model.action_noise().shape == shape and np.all(model.action_noise._sigma == np.float32(0.3))
+    assert isinstance(model.action_noise, OrnsteinUhlenbeckActionNoise) == (noise_type != "normal")
+    assert saved["noise_type"] == noise_type  # config.yml keeps rl-zoo3's keys
+    model.learn(60)  # SB3 adds the noise to (n_envs, n_agents, act_dim) actions
+    path = tmp_path / "model.zip"
+    model.save(path)
+    # Continuing training (-i) loads with the noise rl-zoo3 built again: shaped the same way.
+    resumed, _ = _manager(tmp_path, ENV, hyperparams=hyperparams, trained_agent=str(path)).setup_experiment()
+    assert resumed.action_noise().shape == shape
+
+
+def test_per_agent_noise_leaves_other_noise_alone():
+    box = gym.spaces.Box(-1, 1, (2, 3))
+    shaped = NormalActionNoise(np.zeros((2, 3)), np.ones((2, 3)))
+    assert registration.per_agent_noise(shaped, box) is shaped and registration.per_agent_noise(None, box) is None
+    per_agent = registration.per_agent_noise(NormalActionNoise(np.zeros(2), np.array([0.1, 0.2])), box)
+    np.testing.assert_array_equal(per_agent._sigma, np.float32([[0.1] * 3, [0.2] * 3]))
+
+
+@pytest.mark.parametrize(
+    ("module", "name"),
+    [
+        ("rl_zoo3.utils", "ALGOS"),
+        ("rl_zoo3.hyperparams_opt", "HYPERPARAMS_SAMPLER"),
+        ("rl_zoo3.exp_manager", "EvalCallback"),
+    ],
+)
+def test_a_moved_rl_zoo3_internal_names_the_supported_versions(monkeypatch, module, name):
+    import importlib
+
+    monkeypatch.delattr(importlib.import_module(module), name)
+    supported = registration.supported_rl_zoo3()
+    assert supported.startswith(">=")  # read from the package's requirements
+    with pytest.raises(RuntimeError, match=rf"{module}.{name}.*supports rl-zoo3 {re.escape(supported)}"):
+        registration.register()
+
+
+def test_yaml_callback_entry_evaluates_by_env_id(tmp_path):
+    entry = dict(read_yaml("maddpg")[SPEAKER], n_timesteps=60, learning_starts=20, buffer_size=200)
+    kwargs = {"eval_env": SPEAKER, "eval_freq": 30, "n_eval_episodes": 1, "log_path": str(tmp_path / "evals")}
+    entry["callback"] = [{"sb3_maddpg.common.callbacks.MetricsEvalCallback": kwargs}]
+    conf = tmp_path / "conf.yml"
+    conf.write_text(yaml.safe_dump({SPEAKER: entry}))
+    zoo("train", "--env", SPEAKER, "-f", tmp_path / "logs", "--conf-file", conf, "--eval-freq", -1, "--seed", 0)
+    log = np.load(tmp_path / "evals" / "evaluations.npz")
+    assert list(log["timesteps"]) == [0, 30, 60] and log["target_touched"].shape == (3, 1)

@@ -10,8 +10,9 @@
 # Exploration: `exploration_noise` (the std of Gaussian noise on continuous actions, in the
 # [-1, 1] scale) or, for discrete actions, the Gumbel-softmax sampling (`gumbel_estimator`,
 # `gumbel_temperature`, a number or a schedule string such as "lin_1.0_0.5").
-# Do NOT use rl-zoo3's `noise_type` / `noise_std` keys: rl-zoo3 builds that noise with
-# action_space.shape[0] (the number of agents) and it breaks on (n_agents, act_dim) actions.
+# rl-zoo3's own `noise_type` / `noise_std` keys work too (SB3 action noise, each agent's std
+# spread over its action dims) and replace `exploration_noise`.
+# `monitor_kwargs` adds is_success to the monitor files where the paper defines success.
 # The budgets (n_timesteps) are starting points, not tuned results.
 
 # The MADDPG paper (Lowe et al., 2017): Adam 1e-2, gamma 0.95, tau 0.01, batch 1024, one
@@ -37,7 +38,7 @@ paper:
 
 # MPE scenarios of the paper: more frequent, smaller updates than the paper's, which learn
 # in a shorter budget (the settings of examples/speaker_listener.py).
-sb3_maddpg/SimpleSpeakerListener-v0: &mpe
+sb3_maddpg/SimplePush-v0: &mpe
   n_timesteps: !!float 1e6
   policy: MlpPolicy
   learning_rate: !!float 1e-3
@@ -53,16 +54,20 @@ sb3_maddpg/SimpleSpeakerListener-v0: &mpe
   actor_reg: !!float 1e-3
   policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.ReLU)"
 
+sb3_maddpg/SimpleSpeakerListener-v0:
+  <<: *mpe
+  # info["is_success"] at episode end (the paper's success): in the monitor files for `plot_train -y success`.
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
+
 # The paper's navigation and predator-prey runs used 128 units.
 sb3_maddpg/SimpleSpread-v0:
   <<: *mpe
   policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU)"
 
-sb3_maddpg/SimplePush-v0:
-  <<: *mpe
-
 sb3_maddpg/SimpleAdversary-v0:
   <<: *mpe
+  # info["is_success"] at episode end (the paper's success): in the monitor files for `plot_train -y success`.
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
 
 sb3_maddpg/SimpleTag-v0:
   <<: *mpe
@@ -70,6 +75,8 @@ sb3_maddpg/SimpleTag-v0:
 
 sb3_maddpg/SimpleCrypto-v0:
   <<: *mpe
+  # info["is_success"] at episode end (the paper's success): in the monitor files for `plot_train -y success`.
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
 
 # Collaborative drawing with the seed's 20 agents, the settings of `examples/drawing.py --credit
 # difference` (docs/results.rst: 1,000 episodes beat random agents on every task metric). Each agent
@@ -105,6 +112,8 @@ sb3_maddpg/PressurePlate-linear-4p-v0: &pressureplate
   max_grad_norm: 0.5
   actor_reg: !!float 1e-3
   policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU)"
+  # info["is_success"] at episode end (the paper's success): in the monitor files for `plot_train -y success`.
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
 
 sb3_maddpg/PressurePlate-linear-5p-v0:
   <<: *pressureplate
