@@ -1,18 +1,25 @@
-"""Headless rendering helpers shared by the environments: numpy/OpenCV drawing and GIF export.
+"""Rendering helpers shared by the environments: numpy/OpenCV drawing, GIF export, the ``human`` window.
 
-Nothing here opens a window or needs a display (no pygame, no pyglet). Frames are ``uint8``
-RGB arrays ``(height, width, 3)``.
+The drawing needs no display: frames are ``uint8`` RGB arrays ``(height, width, 3)``
+(``render_mode="rgb_array"``). :class:`HumanWindow` shows such frames in a pygame window
+(``render_mode="human"``; pygame-ce comes with mpe2), and is the only part that needs a display.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable, Sequence
+import warnings
+from collections.abc import Callable, Iterable, Sequence
 
 import cv2
 import numpy as np
 
 Color = tuple[int, int, int]
+
+#: The render modes of every environment: frames (headless) or a window.
+RENDER_MODES = ("rgb_array", "human")
+#: SDL's video drivers that show nothing (SDL picks "offscreen" itself where there is no display).
+INVISIBLE_DRIVERS = ("offscreen", "dummy")
 
 WHITE: Color = (255, 255, 255)
 BLACK: Color = (0, 0, 0)
@@ -128,3 +135,82 @@ def draw_text(canvas: np.ndarray, text: str, origin: tuple[int, int] = (6, 16), 
     """Write one line of small text in place (OpenCV's Hershey font)."""
     cv2.putText(canvas, text, origin, cv2.FONT_HERSHEY_SIMPLEX, 0.45, color, 1, lineType=cv2.LINE_AA)
     return canvas
+
+
+class HumanWindow:
+    """A window that shows an env's RGB frames: its ``render_mode="human"``, drawn with pygame.
+
+    Gymnasium's human mode draws without ``render()`` being called: an env calls :meth:`show_new`
+    after each reset and step, and :meth:`show` from ``render()``. Each state is drawn once, so the
+    ``render()`` that rl-zoo3's ``enjoy`` calls after every step costs nothing more, and the frame
+    rate is held at ``fps``. The window opens with the first frame; one process shows one window.
+
+    Where there is no display (a server, CI), SDL draws into an invisible "offscreen" surface:
+    nothing fails and nothing is seen, so a warning says so, unless ``SDL_VIDEODRIVER`` was chosen
+    (``SDL_VIDEODRIVER=dummy`` runs the human mode headless on purpose, as the tests do).
+
+    :param title: the window's caption
+    :param fps: frames per second at most (the env's ``metadata["render_fps"]``)
+    """
+
+    def __init__(self, title: str, fps: float = 10.0) -> None:
+        os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+        import pygame
+
+        try:
+            pygame.display.init()
+        except pygame.error as error:
+            raise RuntimeError(
+                f"render_mode='human' opens a window, and pygame found no display ({error}). On a machine without "
+                "a screen use render_mode='rgb_array' (sb3-maddpg record_video, or enjoy --no-render), or set "
+                "SDL_VIDEODRIVER=dummy to run the human mode without showing it."
+            ) from error
+        if pygame.display.get_driver() in INVISIBLE_DRIVERS and "SDL_VIDEODRIVER" not in os.environ:
+            warnings.warn(
+                f"render_mode='human' found no display (SDL video driver {pygame.display.get_driver()!r}): nothing "
+                "will be seen. Watch an agent with sb3-maddpg record_video (render_mode='rgb_array'), or pass "
+                "--no-render to enjoy.",
+                stacklevel=2,
+            )
+        self.title, self.fps = title, float(fps)
+        self._pygame = pygame
+        self._screen = None
+        self._clock = pygame.time.Clock()
+        self._shown = False
+        #: How many frames the window has drawn.
+        self.frames_shown = 0
+
+    def show_new(self, draw: Callable[[], np.ndarray]) -> None:
+        """Draw the env's new state (after a reset or a step)."""
+        self._shown = False
+        self.show(draw)
+
+    def show(self, draw: Callable[[], np.ndarray]) -> None:
+        """Draw the env's current state unless it is on screen already.
+
+        :param draw: returns the state's RGB frame (the env's ``rgb_array`` rendering)
+        """
+        pygame = self._pygame
+        pygame.event.pump()  # keeps the window responsive
+        if self._shown:
+            return
+        frame = np.ascontiguousarray(draw()[..., :3])
+        height, width = frame.shape[:2]
+        if self._screen is None or self._screen.get_size() != (width, height):
+            self._screen = pygame.display.set_mode((width, height))
+            pygame.display.set_caption(self.title)
+        pygame.surfarray.blit_array(self._screen, frame.swapaxes(0, 1))
+        pygame.display.flip()
+        self._clock.tick(self.fps)
+        self._shown = True
+        self.frames_shown += 1
+
+    def close(self) -> None:
+        if self._screen is not None:
+            self._pygame.display.quit()
+            self._screen = None
+
+
+def human_window(render_mode: str | None, title: str, fps: float = 10.0) -> HumanWindow | None:
+    """A :class:`HumanWindow` for ``render_mode="human"``, ``None`` for the other modes."""
+    return HumanWindow(title, fps) if render_mode == "human" else None

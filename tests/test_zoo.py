@@ -223,12 +223,34 @@ def test_resume_keeps_training_the_same_model(trained):
     assert after.replay_buffer.size() == 800  # the first run's transitions were reloaded
 
 
-def test_enjoy_plays_the_latest_run(trained, capsys):
+def test_enjoy_plays_the_latest_run(trained, capsys, monkeypatch):
     root, *_ = trained
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")  # enjoy renders (render_mode="human"): headless here
     zoo("enjoy", "--env", ENV, "-f", root / "logs", "-n", 50, "--seed", 1)
     out = capsys.readouterr().out
     assert "2 Episodes" in out and "Mean episode length: 25.00" in out
     assert isinstance(rl_zoo3.utils.ALGOS["maddpg"], registration._PlaybackLoader)  # no training-size buffer
+
+
+def test_enjoy_shows_each_step_in_a_window_unless_told_not_to(trained, monkeypatch):
+    from sb3_maddpg.envs import rendering
+
+    root, *_ = trained
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    shown = []
+    real_show = rendering.HumanWindow.show
+
+    def show(self, draw):
+        real_show(self, draw)
+        shown.append(self.frames_shown)
+
+    monkeypatch.setattr(rendering.HumanWindow, "show", show)
+    zoo("enjoy", "--env", ENV, "-f", root / "logs", "-n", 30, "--seed", 1)
+    # One frame per state: the reset, 30 steps (rl-zoo3's render() after each step draws nothing new), a reset.
+    assert shown and max(shown) == 32
+    shown.clear()
+    zoo("enjoy", "--env", ENV, "-f", root / "logs", "-n", 30, "--seed", 1, "--no-render")
+    assert not shown
 
 
 def test_playback_loads_without_a_training_size_buffer(trained):

@@ -76,11 +76,16 @@ class ImageDrawingEnv(ParallelEnv):
     :param simplify: ``cv2.approxPolyDP`` tolerance in upscaled pixels (0 keeps every vertex)
     :param extent: the image spans ``[-extent, extent]`` in the world
     :param spawn_range: agents start uniformly in ``[-spawn_range, spawn_range]^2``
-    :param render_mode: ``None`` or ``"rgb_array"``
+    :param render_mode: ``None``, ``"rgb_array"`` or ``"human"`` (the frames in a window)
     :param render_size: side of the rendered frame in pixels
     """
 
-    metadata = {"name": "image_drawing_v0", "render_modes": ["rgb_array"], "render_fps": 10, "is_parallelizable": True}
+    metadata = {
+        "name": "image_drawing_v0",
+        "render_modes": ["rgb_array", "human"],
+        "render_fps": 10,
+        "is_parallelizable": True,
+    }
 
     def __init__(
         self,
@@ -132,6 +137,7 @@ class ImageDrawingEnv(ParallelEnv):
         self.spawn_range = float(spawn_range)
         self.render_mode = render_mode
         self.render_size = int(render_size)
+        self._window = rendering.human_window(render_mode, self.metadata["name"], self.metadata["render_fps"])
 
         self._polygons: dict[int, Polygon] = {}
         if images is not None:
@@ -190,8 +196,8 @@ class ImageDrawingEnv(ParallelEnv):
             )
         if n_neighbors < 0:
             raise ValueError(f"n_neighbors must be non-negative, got {n_neighbors}.")
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array' (headless), got {render_mode!r}.")
+        if render_mode is not None and render_mode not in rendering.RENDER_MODES:
+            raise ValueError(f"render_mode must be None or one of {rendering.RENDER_MODES}, got {render_mode!r}.")
 
     # -- PettingZoo API -------------------------------------------------------------------
     def observation_space(self, agent: str) -> spaces.Box:
@@ -223,6 +229,8 @@ class ImageDrawingEnv(ParallelEnv):
         self.episode_collisions = 0
         self._sense()
         metrics = self._metrics()
+        if self._window is not None:
+            self._window.show_new(self._rgb_frame)
         return self._obs_dict(), self._info_dict(metrics)
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
@@ -243,6 +251,8 @@ class ImageDrawingEnv(ParallelEnv):
         infos = self._info_dict(metrics)
         if truncated:
             self.agents = []
+        if self._window is not None:
+            self._window.show_new(self._rgb_frame)
         return obs, rew, terminations, truncations, infos
 
     def state(self) -> np.ndarray:
@@ -260,6 +270,12 @@ class ImageDrawingEnv(ParallelEnv):
             return None
         if self.polygon is None:
             raise RuntimeError("Call reset() before render().")
+        if self._window is not None:
+            self._window.show(self._rgb_frame)
+            return None
+        return self._rgb_frame()
+
+    def _rgb_frame(self) -> np.ndarray:
         half = 1.1 * max(self.contour_kwargs["extent"], self.spawn_range)
         view = rendering.WorldView(self.render_size, half)
         frame = rendering.blank_canvas(self.render_size, self.render_size)
@@ -274,7 +290,8 @@ class ImageDrawingEnv(ParallelEnv):
         return frame
 
     def close(self) -> None:
-        pass
+        if self._window is not None:
+            self._window.close()
 
     # -- internals ------------------------------------------------------------------------
     def _choose_polygon(self, options: dict[str, Any]) -> Polygon:

@@ -18,7 +18,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo.utils.env import ParallelEnv
 
-RENDER_MODES = ("rgb_array",)
+from ..rendering import RENDER_MODES, human_window
 
 
 def positions(entities: Sequence[Any]) -> np.ndarray:
@@ -99,7 +99,8 @@ class MPEMetricsEnv(ParallelEnv):
 
     :param max_cycles: steps per episode; every agent is truncated together after them
     :param continuous_actions: ``Box(0, 1, (n,))`` actions if ``True``, else ``Discrete(n)``
-    :param render_mode: ``None`` or ``"rgb_array"`` (a headless 700x700 RGB frame)
+    :param render_mode: ``None``, ``"rgb_array"`` (a headless 700x700 RGB frame) or ``"human"`` (that
+        frame in a window, after each reset and step: :class:`~sb3_maddpg.envs.rendering.HumanWindow`)
     :param mpe2_kwargs: every other keyword of the mpe2 scenario, passed through
     """
 
@@ -127,7 +128,8 @@ class MPEMetricsEnv(ParallelEnv):
         self._env = type(self).mpe2_parallel_env(
             max_cycles=int(max_cycles),
             continuous_actions=bool(continuous_actions),
-            render_mode=render_mode,
+            # mpe2's own human mode redraws once per agent and step: it draws frames, our window shows them.
+            render_mode="rgb_array" if render_mode == "human" else render_mode,
             **mpe2_kwargs,
         )
         # The mpe2 AEC env under the parallel and order-enforcing wrappers: it owns the world.
@@ -148,6 +150,7 @@ class MPEMetricsEnv(ParallelEnv):
         self.observation_spaces = {agent: self._env.observation_space(agent) for agent in self.possible_agents}
         self.action_spaces = {agent: self._env.action_space(agent) for agent in self.possible_agents}
         self.metrics: dict[str, float] = {}
+        self._window = human_window(render_mode, self.env_name, self.metadata["render_fps"])
 
     @property
     def world(self) -> Any:
@@ -168,6 +171,8 @@ class MPEMetricsEnv(ParallelEnv):
         obs, infos = self._env.reset(seed=seed, options=options)
         self.agents = list(self._env.agents)
         self.metrics = self.tracker.reset(self.world)
+        if self._window is not None:
+            self._window.show_new(self._env.render)
         return obs, self._with_metrics(infos, obs.keys())
 
     def step(self, actions: dict[str, Any]):
@@ -183,6 +188,8 @@ class MPEMetricsEnv(ParallelEnv):
         obs, rewards, terminations, truncations, infos = self._env.step(actions)
         self.agents = list(self._env.agents)
         self.metrics = self.tracker.update(self.world)
+        if self._window is not None:
+            self._window.show_new(self._env.render)
         return obs, rewards, terminations, truncations, self._with_metrics(infos, rewards.keys())
 
     def _clip(self, agent: str, action: Any) -> np.ndarray:
@@ -193,7 +200,12 @@ class MPEMetricsEnv(ParallelEnv):
         return {agent: {**infos.get(agent, {}), "metrics": dict(self.metrics)} for agent in agents}
 
     def render(self) -> np.ndarray | None:
+        if self._window is not None:
+            self._window.show(self._env.render)
+            return None
         return self._env.render()
 
     def close(self) -> None:
+        if self._window is not None:
+            self._window.close()
         self._env.close()

@@ -16,6 +16,7 @@ from pettingzoo import ParallelEnv
 
 from sb3_maddpg.envs.pressureplate.core import N_ACTIONS, PlateWorld
 from sb3_maddpg.envs.pressureplate.rendering import render_world
+from sb3_maddpg.envs.rendering import RENDER_MODES, human_window
 
 _ORDER_BATCH = 256
 
@@ -27,12 +28,12 @@ class PlateEnvBase(ParallelEnv):
     :param max_cycles: the time limit: episodes are truncated after this many steps (``None``: none)
     :param shuffle_starts: put the agents on a random permutation of the start cells at each reset
         (upstream's effective behaviour, made reproducible); ``False``: agent ``i`` on start cell ``i``
-    :param render_mode: ``None`` or ``"rgb_array"``
+    :param render_mode: ``None``, ``"rgb_array"`` or ``"human"`` (the frames in a window)
     :param global_state: expose ``state_space`` (so that :class:`~sb3_maddpg.envs.joint_env.JointEnv`
         passes :meth:`state` on in its infos); :meth:`state` itself always works
     """
 
-    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 10, "is_parallelizable": True}
+    metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 10, "is_parallelizable": True}
     #: the metric whose last value is the episode's success (``info["is_success"]`` of the joint env)
     success_metric: str | None = "success"
 
@@ -55,6 +56,7 @@ class PlateEnvBase(ParallelEnv):
         self.max_cycles = max_cycles
         self.shuffle_starts = bool(shuffle_starts)
         self.render_mode = render_mode
+        self._window = human_window(render_mode, self.metadata.get("name", ""), self.metadata["render_fps"])
         self.possible_agents = [f"agent_{i}" for i in range(self.n_agents)]
         self.agents: list[str] = []
         self.agent_name_mapping = {agent: i for i, agent in enumerate(self.possible_agents)}
@@ -104,6 +106,8 @@ class PlateEnvBase(ParallelEnv):
         obs = self._observe()
         metrics = self._metrics()
         infos = {agent: {"metrics": metrics} for agent in self.agents}
+        if self._window is not None:
+            self._window.show_new(self._render_frame)
         return dict(zip(self.agents, obs, strict=True)), infos
 
     def step(self, actions: dict[str, Any]):
@@ -122,6 +126,8 @@ class PlateEnvBase(ParallelEnv):
         if terminated or truncated:
             self._done = True
             self.agents = []
+        if self._window is not None:
+            self._window.show_new(self._render_frame)
         return obs, reward_dict, terminations, truncations, infos
 
     def _next_order(self) -> list[int]:
@@ -168,10 +174,14 @@ class PlateEnvBase(ParallelEnv):
         if self.render_mode is None:
             gymnasium.logger.warn("render() was called without a render_mode; pass render_mode='rgb_array'.")
             return None
+        if self._window is not None:
+            self._window.show(self._render_frame)
+            return None
         return self._render_frame()
 
     def _render_frame(self) -> np.ndarray:
         return render_world(self.world)
 
     def close(self) -> None:
-        pass
+        if self._window is not None:
+            self._window.close()

@@ -21,6 +21,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec
 
+from sb3_maddpg.envs.rendering import RENDER_MODES, human_window
 from sb3_maddpg.envs.rover import rewards, sensors, world
 
 REWARD_TIMINGS = ("step", "final")
@@ -55,13 +56,18 @@ class RoverDomainEnv(ParallelEnv):
     :param poi_min_center_distance: POIs are placed uniformly in the world at least this far from the centre
     :param rover_positions: fixed ``(n_rovers, 2)`` start positions instead of random ones
     :param poi_positions: fixed ``(n_pois, 2)`` POI positions instead of random ones
-    :param render_mode: ``None`` or ``"rgb_array"``
+    :param render_mode: ``None``, ``"rgb_array"`` or ``"human"`` (the frames in a window)
     :param render_size: side of the rendered image in pixels
 
     ``reset(options=...)`` also accepts ``"rover_positions"`` and ``"poi_positions"`` for one episode.
     """
 
-    metadata = {"name": "rover_domain_v0", "render_modes": ["rgb_array"], "render_fps": 10, "is_parallelizable": True}
+    metadata = {
+        "name": "rover_domain_v0",
+        "render_modes": ["rgb_array", "human"],
+        "render_fps": 10,
+        "is_parallelizable": True,
+    }
 
     def __init__(
         self,
@@ -96,7 +102,7 @@ class RoverDomainEnv(ParallelEnv):
         _check_choice("reward_timing", reward_timing, REWARD_TIMINGS)
         _check_choice("rover_spawn", rover_spawn, ROVER_SPAWNS)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}.")
+            raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}.")
         for name, value in (("n_rovers", n_rovers), ("n_pois", n_pois), ("n_sectors", n_sectors)):
             if int(value) != value or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}.")
@@ -143,6 +149,7 @@ class RoverDomainEnv(ParallelEnv):
         self.fixed_rover_positions = self._parse_positions(rover_positions, self.n_rovers, "rover_positions")
         self.fixed_poi_positions = self._parse_positions(poi_positions, self.n_pois, "poi_positions")
         self.render_mode, self.render_size = render_mode, int(render_size)
+        self._window = human_window(render_mode, self.metadata["name"], self.metadata["render_fps"])
 
         self.possible_agents = [f"rover_{i}" for i in range(self.n_rovers)]
         self.agents: list[str] = []
@@ -271,6 +278,8 @@ class RoverDomainEnv(ParallelEnv):
         self._scores.reset()
         observations, _ = self._observe()
         infos = {agent: {"metrics": self._metrics()} for agent in self.agents}
+        if self._window is not None:
+            self._window.show_new(self._rgb_frame)
         return observations, infos
 
     def start_positions(
@@ -312,6 +321,8 @@ class RoverDomainEnv(ParallelEnv):
         infos = {agent: {"metrics": dict(metrics)} for agent in agents}
         if truncated:
             self.agents = []
+        if self._window is not None:
+            self._window.show_new(self._rgb_frame)
         return observations, reward_dict, terminations, truncations, infos
 
     def _stack_actions(self, actions: dict[str, Any]) -> np.ndarray:
@@ -355,6 +366,12 @@ class RoverDomainEnv(ParallelEnv):
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             return None
+        if self._window is not None:
+            self._window.show(self._rgb_frame)
+            return None
+        return self._rgb_frame()
+
+    def _rgb_frame(self) -> np.ndarray:
         from sb3_maddpg.envs.rover.rendering import draw_world
 
         return draw_world(
@@ -368,7 +385,8 @@ class RoverDomainEnv(ParallelEnv):
         )
 
     def close(self) -> None:
-        pass
+        if self._window is not None:
+            self._window.close()
 
 
 def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:

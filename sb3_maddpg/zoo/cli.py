@@ -22,8 +22,9 @@ works. The adjustments, all overridable by passing the option yourself:
 - ``enjoy``, ``record_video``: ``-f logs`` (where ``train`` writes; rl-zoo3 defaults to its
   ``rl-trained-agents`` download folder), and the model is loaded without a training-size
   replay buffer;
-- ``enjoy``: ``--no-render`` (the environments draw ``rgb_array`` frames only, rl-zoo3 would
-  ask for a ``human`` window: watch an agent with ``record_video``) and ``--gym-packages``;
+- ``enjoy``: ``--gym-packages``; it shows the agents in a window (``render_mode="human"``, as
+  rl-zoo3 asks for) unless ``--no-render`` is given (on a machine without a display: there the
+  window would be invisible, and a warning says so);
 - ``plot_train``, ``all_plots``: env ids in ``-e`` become the dashed folder names
   (``sb3_maddpg/SimpleSpread-v0`` -> ``sb3_maddpg-SimpleSpread-v0``), without which the plots
   silently find nothing;
@@ -211,11 +212,8 @@ def _prepare_train(argv: list[str]) -> list[str]:
 def _prepare_playback(argv: list[str], command: str) -> list[str]:
     front = [] if _has_option(argv, "--algo") else ["--algo", DEFAULT_ALGO]
     front += ["-f", DEFAULT_LOG_FOLDER]
-    if command == "enjoy":
-        # The environments draw rgb_array frames only (rl-zoo3 would ask for "human"): watch with record_video.
-        front.append("--no-render")
-        if not _has_option(argv, "--gym-packages"):
-            front += ["--gym-packages", "sb3_maddpg"]
+    if command == "enjoy" and not _has_option(argv, "--gym-packages"):
+        front += ["--gym-packages", "sb3_maddpg"]
     return [*front, *argv]
 
 

@@ -124,7 +124,7 @@ def test_bad_arguments_are_explained() -> None:
     with pytest.raises(ValueError, match="credit must be one of"):
         image_drawing_v0.parallel_env(credit="shared")
     with pytest.raises(ValueError, match="render_mode"):
-        image_drawing_v0.parallel_env(render_mode="human")
+        image_drawing_v0.parallel_env(render_mode="ansi")
 
 
 # -- geometry on hand-computed cases ----------------------------------------------------------

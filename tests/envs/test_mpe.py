@@ -118,7 +118,7 @@ def test_spaces_as_documented(name, continuous):
     env = load(name).parallel_env(continuous_actions=continuous)
     expected = SCENARIOS[name][2]
     assert env.possible_agents == list(expected)
-    assert env.metadata["name"] == name and env.metadata["render_modes"] == ["rgb_array"]
+    assert env.metadata["name"] == name and env.metadata["render_modes"] == ["rgb_array", "human"]
     obs, infos = env.reset(seed=3)
     for agent, (obs_dim, n_actions) in expected.items():
         assert env.observation_space(agent) is env.observation_space(agent)
@@ -226,7 +226,7 @@ def test_keywords_reach_mpe2():
 def test_bad_arguments_name_the_problem():
     spread = load("simple_spread_v0")
     with pytest.raises(ValueError, match="render_mode"):
-        spread.parallel_env(render_mode="human")
+        spread.parallel_env(render_mode="ansi")
     with pytest.raises(ValueError, match="max_cycles"):
         spread.parallel_env(max_cycles=0)
     with pytest.raises(ValueError, match="local_ratio"):
