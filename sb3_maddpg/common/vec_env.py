@@ -49,7 +49,7 @@ class BatchedVecEnv(VecEnv):
         self.metadata = batch.metadata
         self._has_state = self.agent_spec.state_dim is not None
         # The batch's own, else its worlds' (the single envs): the metric behind info["is_success"].
-        self.success_metric = getattr(batch, "success_metric", getattr(batch.worlds[0], "success_metric", None))
+        self.success_metric = getattr(batch, "success_metric", None) or getattr(batch.worlds[0], "success_metric", None)
         self._actions: np.ndarray | None = None
         self._returns = np.zeros((self.num_envs, self.agent_spec.n_agents))
         self._lengths = np.zeros(self.num_envs, dtype=np.int64)
