@@ -149,6 +149,9 @@ def supported_rl_zoo3() -> str:
     return "(see the zoo extra of setup.cfg)"
 
 
+_MISSING = object()
+
+
 def _zoo_internal(module_name: str, name: str, kind: type = object) -> Any:
     """``module_name.name``, an rl-zoo3 internal that :func:`register` updates; a clear error where it moved."""
     try:
@@ -167,9 +170,6 @@ def _zoo_internal(module_name: str, name: str, kind: type = object) -> Any:
             f"{supported}. Install a supported version: pip install 'rl_zoo3{supported}'."
         )
     return value
-
-
-_MISSING = object()
 
 
 def register(playback: bool = False) -> None:
