@@ -76,7 +76,9 @@ def test_global_state_is_stored():
 
 
 def test_optimize_memory_usage_keeps_next_observations():
-    buffer = MultiAgentReplayBuffer(50, OBS, ACT, device="cpu", optimize_memory_usage=True)
+    buffer = MultiAgentReplayBuffer(
+        50, OBS, ACT, device="cpu", optimize_memory_usage=True, handle_timeout_termination=False
+    )
     _fill(buffer, 20, 1)
     batch = buffer.sample(32)
     assert th.equal(batch.next_observations[:, 0, 0], batch.observations[:, 0, 0] + 1)

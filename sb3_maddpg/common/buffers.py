@@ -45,7 +45,8 @@ class MultiAgentReplayBuffer(ReplayBuffer):
     :param device: where sampled tensors go
     :param n_envs: number of parallel envs
     :param optimize_memory_usage: store each observation once (SB3's memory-efficient variant)
-    :param handle_timeout_termination: treat time-limit truncations as non-terminal
+    :param handle_timeout_termination: treat time-limit truncations as non-terminal (bootstrap through
+        them); ``False`` ends the value there as at a termination (needed with ``optimize_memory_usage``)
     :param n_agents: number of agents (defaults to the observation space's first axis)
     :param state_dim: size of the env's global state to store from ``info["state"]`` /
         ``info["next_state"]``; ``None`` stores none
@@ -68,9 +69,15 @@ class MultiAgentReplayBuffer(ReplayBuffer):
         state_dim: int | None = None,
         n_sub_policies: int = 1,
     ) -> None:
-        if optimize_memory_usage:
-            # SB3 refuses this together with timeouts; agent_dones keep terminations apart from truncations anyway.
-            handle_timeout_termination = False
+        if optimize_memory_usage and handle_timeout_termination:
+            # The next observation of a step is the next step's observation: at a time limit that is the
+            # reset observation, so the value cannot be bootstrapped there (SB3's ReplayBuffer refuses it too).
+            raise ValueError(
+                "optimize_memory_usage=True keeps no final observation at a time limit, so it cannot bootstrap "
+                "there: pass handle_timeout_termination=False (with MADDPG or IDDPG: "
+                "replay_buffer_kwargs=dict(handle_timeout_termination=False)) to end the value at time limits as "
+                "at terminations, as SB3 does, or use optimize_memory_usage=False."
+            )
         super().__init__(
             buffer_size,
             observation_space,
@@ -104,15 +111,18 @@ class MultiAgentReplayBuffer(ReplayBuffer):
     ) -> None:
         pos = self.pos
         for env_idx, info in enumerate(infos):
+            # The episode ended without a time limit: a termination, whatever the per-agent flags say
+            # (an outer wrapper may end it); a time limit ends nothing unless timeouts are not handled.
+            truncated = self.handle_timeout_termination and info.get("TimeLimit.truncated", False)
+            team_terminated = float(done[env_idx]) * (1.0 - float(truncated))
             agent_rewards = info.get("agent_rewards")
             if agent_rewards is None:
                 # Not a JointEnv: every agent gets the team reward and the team's termination.
                 self.agent_rewards[pos, env_idx] = reward[env_idx]
-                timeout = float(info.get("TimeLimit.truncated", False))
-                self.agent_dones[pos, env_idx] = float(done[env_idx]) * (1.0 - timeout)
+                self.agent_dones[pos, env_idx] = team_terminated
             else:
                 self.agent_rewards[pos, env_idx] = agent_rewards
-                self.agent_dones[pos, env_idx] = info["agent_terminations"]
+                self.agent_dones[pos, env_idx] = np.maximum(info["agent_terminations"], team_terminated)
             if self.state_dim is not None:
                 self.states[pos, env_idx] = info["state"]
                 self.next_states[pos, env_idx] = info["next_state"]
@@ -134,6 +144,8 @@ class MultiAgentReplayBuffer(ReplayBuffer):
         else:
             next_obs = self.next_observations[batch_inds, env_indices]
         # VecNormalize scales the team reward; the same scale serves each agent's reward.
+        if env is not None and env.norm_reward:
+            check_reward_scale(self.rewards[batch_inds, env_indices], self.agent_rewards[batch_inds, env_indices])
         data = (
             self._normalize_obs(self.observations[batch_inds, env_indices], env),
             self.actions[batch_inds, env_indices],
@@ -152,3 +164,77 @@ class MultiAgentReplayBuffer(ReplayBuffer):
         if self.n_sub_policies > 1:
             sub_policies = self.to_torch(self.sub_policies[batch_inds, env_indices], copy=False).long()
         return MultiAgentReplayBufferSamples(*tensors, states, next_states, sub_policies)
+
+    def check_fits(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        state_dim: int | None = None,
+        n_sub_policies: int = 1,
+    ) -> None:
+        """Raise a clear error when this buffer cannot serve a model with these spaces (a buffer loaded
+        from a file into a model of other agents would fail inside ``learn``).
+
+        :param observation_space: the model's joint observation space
+        :param action_space: the model's joint action space
+        :param state_dim: the global-state size the model's critics use (``None``: none)
+        :param n_sub_policies: the model's sub-policies per agent (ensembles)
+        """
+        problems = []
+        n_agents = int(observation_space.shape[0])
+        if self.n_agents != n_agents:
+            problems.append(f"it holds {self.n_agents} agents, the model has {n_agents}")
+        if self.obs_shape != observation_space.shape:
+            problems.append(f"its observations have shape {self.obs_shape}, the model's {observation_space.shape}")
+        if self.action_space != action_space:
+            problems.append(f"its actions are {self.action_space}, the model's {action_space}")
+        if state_dim is not None and self.state_dim != state_dim:
+            problems.append(f"it stores a global state of size {self.state_dim}, the model needs {state_dim}")
+        if n_sub_policies > 1 and self.n_sub_policies != n_sub_policies:
+            problems.append(f"it keeps {self.n_sub_policies} sub-policies per agent, the model has {n_sub_policies}")
+        if problems:
+            raise ValueError(
+                "This replay buffer does not fit the model: " + "; ".join(problems) + ". Load the buffer that was "
+                "saved with this model (same env and agents), or start with an empty one."
+            )
+
+
+def check_replay_buffer_fits(buffer: Any, model: Any) -> None:
+    """Raise a clear error when ``buffer`` (for example one just loaded from a file) cannot serve ``model``.
+
+    :param buffer: the replay buffer
+    :param model: a MADDPG-family model (its spaces, replay buffer kwargs and ``n_sub_policies`` are read)
+    """
+    if not isinstance(buffer, MultiAgentReplayBuffer):
+        raise ValueError(
+            f"The replay buffer is a {type(buffer).__name__}, not a MultiAgentReplayBuffer: the algorithms sample "
+            "per-agent rewards and terminations. Load a buffer saved by MADDPG or IDDPG."
+        )
+    state_dim = getattr(model, "replay_buffer_kwargs", {}).get("state_dim")
+    buffer.check_fits(model.observation_space, model.action_space, state_dim, getattr(model, "n_sub_policies", 1))
+
+
+#: Below this ratio of the team reward's mean magnitude to the agents', the team's return statistics
+#: say nothing about the agents' reward scale (a zero-sum task: the agents' rewards cancel).
+ZERO_SUM_RATIO = 1e-3
+
+
+def check_reward_scale(team_rewards: np.ndarray, agent_rewards: np.ndarray) -> None:
+    """Refuse VecNormalize's reward scaling where it would blow the agents' rewards up.
+
+    VecNormalize divides by the std of the discounted *team* return, and the same scale is applied to
+    every agent's reward. In a zero-sum task the team reward (the agents' mean) is about 0, its
+    return std about 0, so the agents' rewards would be multiplied by up to ``1 / sqrt(epsilon)``
+    and clipped to ``clip_reward``: training on signs alone.
+
+    :param team_rewards: the sampled team rewards
+    :param agent_rewards: the sampled ``(batch, n_agents)`` agents' rewards
+    """
+    agent_size = float(np.abs(agent_rewards).mean())
+    if agent_size > 0 and float(np.abs(team_rewards).mean()) < ZERO_SUM_RATIO * agent_size:
+        raise ValueError(
+            "VecNormalize(norm_reward=True) scales every agent's reward by the std of the team's return, but here "
+            "the team reward stays near 0 while the agents' rewards do not (a zero-sum task): the agents' "
+            "rewards would be blown up to +-clip_reward. Use VecNormalize(..., norm_reward=False), or scale the "
+            "rewards in the env."
+        )

@@ -18,6 +18,7 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import safe_mean
 from torch import nn
 
+from sb3_maddpg.common import validation
 from sb3_maddpg.common.batched import clip_grad_norm_per_member
 from sb3_maddpg.common.buffers import MultiAgentReplayBuffer
 from sb3_maddpg.common.ensembles import as_sub_policy_indices, draw_sub_policies, team_index
@@ -131,6 +132,7 @@ class MADDPG(OffPolicyAlgorithm):
         policy_delay: int = 1,
         _init_setup_model: bool = True,
     ) -> None:
+        validation.check_algorithm_arguments(locals())
         if isinstance(learning_rate, str):
             learning_rate = make_schedule(learning_rate)
         super().__init__(
@@ -227,6 +229,7 @@ class MADDPG(OffPolicyAlgorithm):
         finally:
             self.buffer_size = full_size
         self._create_aliases()
+        validation.check_action_noise(self.action_noise, self.policy.gaussian_exploration, self.action_space)
         self.temperature_schedule = make_schedule(self.gumbel_temperature)
         if "temperature" not in vars(self):  # a loaded model keeps the temperature it was saved with
             self.temperature = self.temperature_schedule(1.0)
@@ -587,6 +590,7 @@ class MADDPG(OffPolicyAlgorithm):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfMADDPG:
+        validation.check_learn_arguments(total_timesteps, log_interval)
         return super().learn(
             total_timesteps=total_timesteps,
             callback=callback,

@@ -1,0 +1,245 @@
+"""Argument checks of MADDPG and IDDPG: bad settings fail at once, with the fix in the message.
+
+SB3 checks few of its hyperparameters, and several bad values train silently wrong instead of
+failing (a negative ``max_grad_norm`` ascends the gradient, ``batch_size=0`` logs NaN losses, a
+temperature schedule that reaches 0 fails after the last env step). Every constructor and
+``learn`` argument is checked here when it is given; a schedule is evaluated at
+:data:`SCHEDULE_PROBES` points of the remaining progress, from 1 to 0 (both ends included).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.type_aliases import TrainFreq
+
+from sb3_maddpg.common.buffers import MultiAgentReplayBuffer
+from sb3_maddpg.common.schedules import make_schedule
+
+#: The remaining-progress values at which a schedule is evaluated when it is given.
+SCHEDULE_PROBES = tuple(np.linspace(1.0, 0.0, 21).tolist())
+
+
+def _describe(value: Any) -> str:
+    return f"{value!r} ({type(value).__name__})" if isinstance(value, bool) else repr(value)
+
+
+def _fail(name: str, value: Any, expected: str) -> None:
+    raise ValueError(f"{name}={_describe(value)} is not valid: {expected}.")
+
+
+def _is_integer(value: Any) -> bool:
+    # Integral types only (int, numpy integers): SB3 sizes arrays with these, and a float fails there.
+    return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
+
+
+def check_integer(name: str, value: Any, minimum: int, expected: str) -> None:
+    """``value`` must be an integer (an int or a numpy integer, not a bool) of at least ``minimum``."""
+    if not _is_integer(value) or value < minimum:
+        _fail(name, value, expected)
+
+
+def check_number(
+    name: str,
+    value: Any,
+    expected: str,
+    low: float = -math.inf,
+    high: float = math.inf,
+    low_open: bool = False,
+) -> None:
+    """``value`` must be a finite real number in ``[low, high]`` (``(low, high]`` when ``low_open``)."""
+    ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+    if ok:
+        ok = (value > low if low_open else value >= low) and value <= high
+    if not ok:
+        _fail(name, value, expected)
+
+
+def schedule_values(name: str, value: Any) -> list[float]:
+    """Evaluate a float, string or callable schedule at :data:`SCHEDULE_PROBES`.
+
+    :raises ValueError: when it cannot be read, raises, or returns something that is not a number
+    """
+    try:
+        schedule = make_schedule(value)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{name}={value!r} is not a schedule: {error}") from None
+    values = []
+    for progress in SCHEDULE_PROBES:
+        try:
+            values.append(float(schedule(progress)))
+        except Exception as error:  # a user's callable: report whatever it raised, with where
+            raise ValueError(
+                f"{name}={value!r} fails at progress_remaining={progress:g}: {type(error).__name__}: {error}. "
+                "A schedule takes the remaining progress (1 at the start, 0 at the end) and returns a number."
+            ) from None
+    return values
+
+
+def check_learning_rate(value: Any) -> None:
+    """A positive learning rate, or a schedule that is finite, never negative and positive at the start.
+
+    Schedules reaching 0 at the end (rl-zoo3's ``lin_<start>``) are legal.
+    """
+    values = schedule_values("learning_rate", value)
+    bad = [(p, v) for p, v in zip(SCHEDULE_PROBES, values, strict=True) if not (math.isfinite(v) and v >= 0)]
+    if bad or values[0] <= 0:
+        where = f" (at progress_remaining={bad[0][0]:g} it gives {bad[0][1]!r})" if bad else ""
+        _fail(
+            "learning_rate",
+            value,
+            f"a learning rate must be > 0 at the start and finite and >= 0 throughout{where}; "
+            "use e.g. 1e-3, 'lin_1e-3' (down to 0) or 'lin_1e-3_1e-4'",
+        )
+
+
+def check_temperature(value: Any) -> None:
+    """The Gumbel-softmax temperature: finite and > 0 at every probed progress (0 divides the logits by 0)."""
+    values = schedule_values("gumbel_temperature", value)
+    bad = [(p, v) for p, v in zip(SCHEDULE_PROBES, values, strict=True) if not (math.isfinite(v) and v > 0)]
+    if bad:
+        progress, reached = bad[0]
+        _fail(
+            "gumbel_temperature",
+            value,
+            f"the temperature must stay finite and > 0, but at progress_remaining={progress:g} it is {reached!r}; "
+            "use a float > 0, or a schedule with a positive end such as 'lin_1.0_0.1' or 'exp_1.0_0.1'",
+        )
+
+
+def check_net_arch(net_arch: Any) -> None:
+    """``None``, a list of positive layer sizes, or ``dict(pi=[...], qf=[...])`` of such lists."""
+    if net_arch is None:
+        return
+    expected = (
+        "net_arch is a list of positive layer sizes (e.g. [64, 64]) or dict(pi=[...], qf=[...]); "
+        "[] means no hidden layer"
+    )
+    if isinstance(net_arch, Mapping):
+        if not set(net_arch) <= {"pi", "qf"}:
+            _fail(
+                "policy_kwargs['net_arch']",
+                net_arch,
+                f"{expected} (unknown keys {sorted(set(net_arch) - {'pi', 'qf'})})",
+            )
+        layers = [size for key in ("pi", "qf") for size in net_arch.get(key, [])]
+    elif isinstance(net_arch, Sequence) and not isinstance(net_arch, str):
+        layers = list(net_arch)
+    else:
+        _fail("policy_kwargs['net_arch']", net_arch, expected)
+    if not all(_is_integer(size) and size >= 1 for size in layers):
+        _fail("policy_kwargs['net_arch']", net_arch, expected)
+
+
+def check_train_freq(train_freq: Any) -> None:
+    """An int >= 1, or ``(n >= 1, "step" | "episode")`` (also SB3's ``TrainFreq``)."""
+    expected = "an integer >= 1 (env steps), or a tuple (n >= 1, 'step' or 'episode')"
+    if isinstance(train_freq, TrainFreq):
+        train_freq = (train_freq.frequency, train_freq.unit.value)
+    if isinstance(train_freq, tuple):
+        if len(train_freq) != 2 or str(getattr(train_freq[1], "value", train_freq[1])) not in ("step", "episode"):
+            _fail("train_freq", train_freq, expected)
+        frequency = train_freq[0]
+    else:
+        frequency = train_freq
+    if not _is_integer(frequency) or frequency < 1:
+        _fail("train_freq", train_freq, expected)
+
+
+def check_replay_buffer(
+    replay_buffer_class: Any, replay_buffer_kwargs: Mapping[str, Any] | None, optimize_memory_usage: Any
+) -> None:
+    """A :class:`MultiAgentReplayBuffer` (subclass); the buffer itself refuses ``optimize_memory_usage``
+    with time limits (see :class:`MultiAgentReplayBuffer`), when the model builds it."""
+    if replay_buffer_class is not None and not (
+        isinstance(replay_buffer_class, type) and issubclass(replay_buffer_class, MultiAgentReplayBuffer)
+    ):
+        _fail(
+            "replay_buffer_class",
+            replay_buffer_class,
+            "the algorithms sample per-agent rewards and terminations: use None (the default) or a subclass of "
+            "sb3_maddpg.common.buffers.MultiAgentReplayBuffer",
+        )
+    if replay_buffer_kwargs is not None and not isinstance(replay_buffer_kwargs, Mapping):
+        _fail("replay_buffer_kwargs", replay_buffer_kwargs, "a dict of the replay buffer's keyword arguments, or None")
+    if not isinstance(optimize_memory_usage, (bool, np.bool_)):
+        _fail("optimize_memory_usage", optimize_memory_usage, "True or False")
+
+
+def check_action_noise(action_noise: Any, gaussian_exploration: bool, action_space: spaces.Space) -> None:
+    """An explicit SB3 action noise: only for ``tanh`` (Box, not simplex) actions, shaped like the joint action."""
+    if action_noise is None:
+        return
+    if not isinstance(action_noise, ActionNoise):
+        _fail("action_noise", action_noise, "an SB3 ActionNoise (e.g. NormalActionNoise) or None")
+    if not gaussian_exploration:
+        _fail(
+            "action_noise",
+            action_noise,
+            "discrete and simplex actions (policy_kwargs=dict(simplex_actions=True)) explore by Gumbel sampling, "
+            "and an action noise would be ignored or would leave the probability simplex: use action_noise=None",
+        )
+    mean = getattr(action_noise, "_mu", None)
+    if mean is not None:
+        try:
+            fits = np.broadcast_shapes(np.shape(mean), action_space.shape) == action_space.shape
+        except ValueError:
+            fits = False
+        if not fits:
+            _fail(
+                "action_noise",
+                action_noise,
+                f"its mean has shape {np.shape(mean)}, the joint action {action_space.shape}: build it with "
+                f"np.zeros({action_space.shape})",
+            )
+
+
+def check_algorithm_arguments(arguments: Mapping[str, Any]) -> None:
+    """Check MADDPG's (and IDDPG's) constructor arguments; the caller passes its ``locals()``.
+
+    :raises ValueError: naming the first bad argument, its value, and what would work
+    """
+    a = arguments
+    check_learning_rate(a["learning_rate"])
+    check_integer("buffer_size", a["buffer_size"], 1, "the replay buffer holds at least 1 transition (e.g. 1_000_000)")
+    check_integer("learning_starts", a["learning_starts"], 0, "an integer number of env steps >= 0")
+    check_integer("batch_size", a["batch_size"], 1, "each update needs at least 1 transition (e.g. 256, 1024)")
+    check_number("tau", a["tau"], "the soft target update coefficient lies in (0, 1] (the paper: 0.01)", 0, 1, True)
+    check_number("gamma", a["gamma"], "the discount factor lies in [0, 1] (the paper: 0.95)", 0, 1)
+    check_train_freq(a["train_freq"])
+    if not (_is_integer(a["gradient_steps"]) and (a["gradient_steps"] >= 1 or a["gradient_steps"] == -1)):
+        _fail("gradient_steps", a["gradient_steps"], "an integer >= 1, or -1 for as many as env steps collected")
+    check_number("exploration_noise", a["exploration_noise"], "a noise std >= 0 (0: no noise)", 0)
+    check_temperature(a["gumbel_temperature"])
+    if a["max_grad_norm"] is not None:
+        check_number(
+            "max_grad_norm",
+            a["max_grad_norm"],
+            "the gradient-norm clip must be > 0 (<= 0 stops or reverses learning); use None for no clipping",
+            0,
+            low_open=True,
+        )
+    check_number("actor_reg", a["actor_reg"], "the weight of the actors' L2 output penalty is >= 0 (0: none)", 0)
+    check_replay_buffer(a["replay_buffer_class"], a["replay_buffer_kwargs"], a["optimize_memory_usage"])
+    policy_kwargs = a["policy_kwargs"]
+    if policy_kwargs is not None and not isinstance(policy_kwargs, Mapping):
+        _fail("policy_kwargs", policy_kwargs, "a dict of the policy's keyword arguments, or None")
+    check_net_arch((policy_kwargs or {}).get("net_arch"))
+    check_integer("stats_window_size", a["stats_window_size"], 1, "at least 1 episode")
+    # Their signs are checked by the algorithm itself; NaN passes a sign check, so finiteness here.
+    check_number("target_policy_noise", a["target_policy_noise"], "a finite noise std >= 0 (0: none, the paper)")
+    check_number("target_noise_clip", a["target_noise_clip"], "a finite bound >= 0")
+    check_number("inference_entropy_weight", a["inference_entropy_weight"], "a weight >= 0", 0)
+
+
+def check_learn_arguments(total_timesteps: Any, log_interval: Any) -> None:
+    """Check ``learn``'s ``total_timesteps`` and ``log_interval``."""
+    check_integer("total_timesteps", total_timesteps, 0, "an integer number of env steps >= 0")
+    if log_interval is not None:
+        check_integer("log_interval", log_interval, 1, "log every log_interval >= 1 episodes, or None for never")
