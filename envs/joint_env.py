@@ -26,6 +26,8 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo.utils.env import ParallelEnv
 
+from sb3_maddpg.envs.checks import check_finite_actions, check_integer_actions
+
 TEAM_REWARDS = ("mean", "sum")
 
 
@@ -245,7 +247,10 @@ class JointEnv(gym.Env):
         if action.shape != self.action_space.shape:
             raise ValueError(f"Expected a joint action of shape {self.action_space.shape}, got {action.shape}.")
         if self.agent_spec.discrete:
+            # Integers in range, or an error naming the agent (int() would truncate 2.7 and fail on NaN).
+            action = check_integer_actions(action, self.agents, self.action_space.nvec)
             return {agent: int(action[i]) for i, agent in enumerate(self.agents)}
+        check_finite_actions(action, self.agents)  # np.clip keeps a NaN: refuse it before the env sees it
         # Clip here, once for all agents: mpe2 warns once per out-of-range action, which floods the logs.
         clipped = np.clip(action, self.action_space.low, self.action_space.high)
         if self._uniform_actions:

@@ -24,6 +24,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec
 
 from sb3_maddpg.envs import rendering
+from sb3_maddpg.envs.checks import check_finite_actions, check_integer_actions, integer_option, number_option
 from sb3_maddpg.envs.drawing import geometry, rewards, sensors
 from sb3_maddpg.envs.drawing.digits import ContourError, Polygon, image_to_polygon, load_digit_images
 from sb3_maddpg.envs.particle import (
@@ -118,20 +119,22 @@ class ImageDrawingEnv(ParallelEnv):
         if credit not in CREDITS:
             raise ValueError(f"credit must be one of {CREDITS}, got {credit!r}.")
         self.credit = credit
-        self.spread_penalty = float(spread_penalty)
-        self.spread_radius = float(spread_radius)
-        self.coverage_radius = float(coverage_radius)
-        self.contour_tolerance = self.agent_radius if contour_tolerance is None else float(contour_tolerance)
+        self.spread_penalty = number_option("spread_penalty", spread_penalty, 0.0)
+        self.spread_radius = number_option("spread_radius", spread_radius, 0.0)
+        self.coverage_radius = number_option("coverage_radius", coverage_radius, 0.0, strictly=True)
+        self.contour_tolerance = (
+            self.agent_radius if contour_tolerance is None else number_option("contour_tolerance", contour_tolerance, 0)
+        )
         self.contour_kwargs = {
-            "threshold": threshold,
-            "upscale": upscale,
+            "threshold": integer_option("threshold", threshold, 0),
+            "upscale": None if upscale is None else integer_option("upscale", upscale, 1),
             "respect_holes": respect_holes,
-            "extent": extent,
-            "simplify": simplify,
+            "extent": number_option("extent", extent, 0.0, strictly=True),
+            "simplify": number_option("simplify", simplify, 0.0),
         }
-        self.spawn_range = float(spawn_range)
+        self.spawn_range = number_option("spawn_range", spawn_range, 0.0)
         self.render_mode = render_mode
-        self.render_size = int(render_size)
+        self.render_size = integer_option("render_size", render_size, 1)
 
         self._polygons: dict[int, Polygon] = {}
         if images is not None:
@@ -176,20 +179,16 @@ class ImageDrawingEnv(ParallelEnv):
         n_neighbors: int,
         render_mode: str | None,
     ) -> None:
-        if int(n_agents) < 1:
-            raise ValueError(f"n_agents must be at least 1, got {n_agents}.")
+        integer_option("n_agents", n_agents, 1)
         if mode not in rewards.MODES:
             raise ValueError(f"mode must be one of {rewards.MODES}, got {mode!r}.")
-        if agent_radius <= 0:
-            raise ValueError(f"agent_radius must be positive, got {agent_radius}.")
-        if int(max_cycles) < 1:
-            raise ValueError(f"max_cycles must be at least 1, got {max_cycles}.")
+        number_option("agent_radius", agent_radius, 0.0, strictly=True)
+        integer_option("max_cycles", max_cycles, 1)
         if local_ratio is not None and not 0.0 <= local_ratio <= 1.0:
             raise ValueError(
                 f"local_ratio is a proportion in [0, 1] (or None for the seed's reward), got {local_ratio}."
             )
-        if n_neighbors < 0:
-            raise ValueError(f"n_neighbors must be non-negative, got {n_neighbors}.")
+        integer_option("n_neighbors", n_neighbors, 0)
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array' (headless), got {render_mode!r}.")
 
@@ -315,14 +314,13 @@ class ImageDrawingEnv(ParallelEnv):
             acts = np.asarray(stacked, dtype=np.float32)
             if acts.shape != (self.n_agents, MOVE_DIM):
                 raise ValueError(f"Each continuous action must have shape ({MOVE_DIM},), got {acts.shape[1:]}.")
+            check_finite_actions(acts, self.agents)  # before the world moves: a NaN would stay in its state
             # Clip silently to the Box bounds (mpe2 clips with a warning per action).
             return continuous_to_force(np.minimum(np.maximum(acts, 0.0), 1.0), self.sensitivity)
         acts = np.asarray(stacked).reshape(-1)
-        if acts.shape != (self.n_agents,) or not np.issubdtype(acts.dtype, np.integer):
+        if acts.shape != (self.n_agents,):
             raise ValueError(f"Discrete actions must be one integer per agent, got {acts.dtype} {acts.shape}.")
-        if acts.min() < 0 or acts.max() >= MOVE_DIM:
-            raise ValueError(f"Discrete actions must be in [0, {MOVE_DIM}), got {acts.tolist()}.")
-        return discrete_to_force(acts, self.sensitivity)
+        return discrete_to_force(check_integer_actions(acts, self.agents, MOVE_DIM), self.sensitivity)
 
     def _sense(self) -> None:
         """Signed distances, nearest contour points, agent distances and observations for the current state."""

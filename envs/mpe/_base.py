@@ -18,6 +18,8 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo.utils.env import ParallelEnv
 
+from sb3_maddpg.envs.checks import check_finite_actions
+
 RENDER_MODES = ("rgb_array",)
 
 
@@ -175,6 +177,7 @@ class MPEMetricsEnv(ParallelEnv):
             raise ValueError(
                 f"step() needs exactly one action per live agent {self.agents}: missing {missing}, unexpected {extra}."
             )
+        check_finite_actions(actions, self.agents)  # before mpe2 moves: a NaN would stay in the world's state
         if self.continuous_actions:
             actions = {agent: self._clip(agent, action) for agent, action in actions.items()}
         obs, rewards, terminations, truncations, infos = self._env.step(actions)

@@ -14,10 +14,12 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from sb3_maddpg.envs.checks import check_integer_actions, integer_option
 from sb3_maddpg.envs.pressureplate.core import N_ACTIONS, PlateWorld
 from sb3_maddpg.envs.pressureplate.rendering import render_world
 
 _ORDER_BATCH = 256
+_ACTION_NAMES = " (0-4: up, down, left, right, noop)"
 
 
 class PlateEnvBase(ParallelEnv):
@@ -46,8 +48,8 @@ class PlateEnvBase(ParallelEnv):
             raise ValueError(
                 f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}."
             )
-        if max_cycles is not None and max_cycles < 1:
-            raise ValueError(f"max_cycles must be a positive number of steps or None, got {max_cycles}.")
+        if max_cycles is not None:
+            max_cycles = integer_option("max_cycles", max_cycles, 1)
         self.world = world
         self.n_agents = world.n_agents
         self.max_cycles = max_cycles
@@ -137,17 +139,18 @@ class PlateEnvBase(ParallelEnv):
 
     def _action_list(self, actions: dict[str, Any]) -> list[int]:
         try:
-            acts = [int(actions[agent]) for agent in self.possible_agents]
+            acts = [actions[agent] for agent in self.possible_agents]
         except KeyError as err:
             missing = sorted(set(self.possible_agents) - set(actions))
             raise ValueError(f"step() needs an action for every agent; missing {missing}.") from err
-        except (TypeError, ValueError) as err:
+        try:
+            array = np.asarray(acts).reshape(self.n_agents)
+        except ValueError as err:
             raise ValueError(
                 f"Actions must be integers 0-4 (up, down, left, right, noop), one per agent; got {actions}."
             ) from err
-        if min(acts) < 0 or max(acts) >= N_ACTIONS:
-            raise ValueError(f"Actions must be integers 0-4 (up, down, left, right, noop); got {actions}.")
-        return acts
+        # NaN, 2.7 or 7 name their agent here, before the world moves (int() used to truncate 2.7 silently).
+        return check_integer_actions(array, self.possible_agents, N_ACTIONS, _ACTION_NAMES).tolist()
 
     def state(self) -> np.ndarray:
         """The global state: every agent's ``(x, y)``, then each door's open flag, then its countdown."""

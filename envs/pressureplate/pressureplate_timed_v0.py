@@ -27,6 +27,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo.utils import parallel_to_aec
 
+from sb3_maddpg.envs.checks import integer_option
 from sb3_maddpg.envs.pressureplate.base import PlateEnvBase
 from sb3_maddpg.envs.pressureplate.core import PlateWorld
 from sb3_maddpg.envs.pressureplate.geometry import UNREACHABLE, door_sides, goal_distance
@@ -99,7 +100,7 @@ class PressurePlateTimedEnv(PlateEnvBase):
         self.layout = layout
         self.plate_access = tuple(plate_access)
         self.weights = TimedRewardWeights.make(reward_weights)
-        self.checkpoints = tuple((int(s), float(f)) for s, f in checkpoints)
+        self.checkpoints = tuple((integer_option("checkpoint step", s, 0), float(f)) for s, f in checkpoints)
         self.sensor_range = sensor_range
         self.window = window_size(sensor_range)
         self.hold = world.hold_steps.max(axis=1)  # the duration each agent observes
@@ -245,12 +246,14 @@ def _access_matrices(plate_access: Sequence[tuple[int | None, int]], n_plates: i
             raise ValueError(f"plate_access[{i}] must be a (plate, hold_steps) pair, got {entry!r}.") from err
         if plate is None:
             continue
-        if not 0 <= int(plate) < n_plates:
+        plate, steps = (
+            integer_option(f"plate_access[{i}]'s plate", plate),
+            integer_option(f"plate_access[{i}]'s hold_steps", steps, 0),
+        )
+        if not 0 <= plate < n_plates:
             raise ValueError(f"plate_access[{i}] names plate {plate}, but the layout has plates 0..{n_plates - 1}.")
-        if int(steps) < 0:
-            raise ValueError(f"plate_access[{i}]: hold_steps must be >= 0, got {steps}.")
-        can_press[i, int(plate)] = True
-        hold[i, int(plate)] = int(steps)
+        can_press[i, plate] = True
+        hold[i, plate] = steps
     return can_press, hold
 
 

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from sb3_maddpg.envs.checks import integer_option
+
 #: Cell codes of the timed variant's single-layer observation. They extend upstream's
 #: ``_get_flat_grid`` codes (0 empty, 1 agent, 2 plate, 3 wall, 4 closed door, 5 goal) with 6 for
 #: an open door, which upstream drew as empty. Beyond the grid reads as wall.
@@ -26,9 +28,7 @@ N_CODES = 7
 
 def window_size(sensor_range: int) -> int:
     """Upstream's window side ``m``: ``2 * (sensor_range // 2) + 1`` (5 for the default range 4)."""
-    if sensor_range < 0:
-        raise ValueError(f"sensor_range must be >= 0, got {sensor_range}.")
-    return 2 * (sensor_range // 2) + 1
+    return 2 * (integer_option("sensor_range", sensor_range, 0) // 2) + 1
 
 
 def pad_grid(grid: np.ndarray, size: int, fill: float) -> np.ndarray:

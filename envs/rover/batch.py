@@ -13,12 +13,12 @@ depends on numpy and gymnasium only.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
+from sb3_maddpg.envs.checks import check_finite_actions, integer_option
 from sb3_maddpg.envs.joint_env import JointEnv
 from sb3_maddpg.envs.rover import world
 from sb3_maddpg.envs.rover.rover_domain_v0 import RoverDomainEnv
@@ -37,9 +37,7 @@ class RoverDomainBatch:
     """
 
     def __init__(self, n_envs: int = 8, **env_kwargs: Any) -> None:
-        if int(n_envs) != n_envs or n_envs < 1:
-            raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}.")
-        self.n_envs = int(n_envs)
+        self.n_envs = integer_option("n_envs", n_envs, 1)
         #: One env per world: it draws the world's episode starts and renders it.
         self.worlds = [RoverDomainEnv(**env_kwargs) for _ in range(self.n_envs)]
         base = self.worlds[0]
@@ -104,8 +102,7 @@ class RoverDomainBatch:
             raise ValueError(
                 f"Expected actions of shape {self._rover_positions.shape} (n_envs, n_rovers, 2), got {actions.shape}."
             )
-        if not math.isfinite(actions.sum()):
-            raise ValueError("An action is NaN or inf: actions must be finite (dx, dy) in [-1, 1].")
+        check_finite_actions(actions, self.possible_agents, agent_axis=1)
         self._rover_positions = world.move_rovers(self._rover_positions, actions, self.max_step, self._world_size)
         self._steps += 1
         observations, distances = self._sensors.observe(self._rover_positions, self._poi_positions)

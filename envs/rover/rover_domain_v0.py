@@ -12,7 +12,6 @@ Sensors are in :mod:`sb3_maddpg.envs.rover.sensors`, rewards in :mod:`sb3_maddpg
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -21,6 +20,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec
 
+from sb3_maddpg.envs.checks import check_finite_actions, integer_option, number_option
 from sb3_maddpg.envs.rover import rewards, sensors, world
 
 REWARD_TIMINGS = ("step", "final")
@@ -98,15 +98,17 @@ class RoverDomainEnv(ParallelEnv):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}.")
         for name, value in (("n_rovers", n_rovers), ("n_pois", n_pois), ("n_sectors", n_sectors)):
-            if int(value) != value or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}.")
-        if int(coupling) != coupling or not 1 <= coupling <= n_rovers:
+            integer_option(name, value, 1)
+        integer_option("render_size", render_size, 1)
+        integer_option("coupling", coupling)
+        if not 1 <= coupling <= n_rovers:
             raise ValueError(
                 f"coupling must be an integer in [1, n_rovers={n_rovers}], got {coupling!r}: "
                 "with more rovers needed than exist no POI can ever be observed."
             )
-        if int(max_cycles) != max_cycles or max_cycles < 1:
-            raise ValueError(f"max_cycles must be a positive integer, got {max_cycles!r}.")
+        integer_option("max_cycles", max_cycles, 1)
+        # A negative power makes a detection grow with distance (and 1 / inf ** -p divides by 0).
+        number_option("distance_power", distance_power, 0.0)
         for name, value in (
             ("width", width),
             ("height", height),
@@ -115,10 +117,9 @@ class RoverDomainEnv(ParallelEnv):
             ("max_step", max_step),
             ("min_distance", min_distance),
         ):
-            if not value > 0:
-                raise ValueError(f"{name} must be > 0, got {value!r}.")
-        if rover_spawn_radius < 0 or poi_min_center_distance < 0:
-            raise ValueError("rover_spawn_radius and poi_min_center_distance must be >= 0.")
+            number_option(name, value, 0.0, strictly=True)
+        number_option("rover_spawn_radius", rover_spawn_radius, 0.0)
+        number_option("poi_min_center_distance", poi_min_center_distance, 0.0)
         if poi_min_center_distance >= 0.5 * min(width, height):
             raise ValueError(
                 f"poi_min_center_distance={poi_min_center_distance} leaves too little room for random POIs in a "
@@ -323,8 +324,7 @@ class RoverDomainEnv(ParallelEnv):
             ) from None
         if stacked.shape != (self.n_rovers, 2):
             raise ValueError(f"Each rover's action is (dx, dy), shape (2,); got actions of shape {stacked.shape[1:]}.")
-        if not math.isfinite(stacked.sum()):  # one reduction catches NaN and inf anywhere
-            raise ValueError("An action is NaN or inf: actions must be finite (dx, dy) in [-1, 1].")
+        check_finite_actions(stacked, self.agents)
         return stacked
 
     def _move(self, actions: np.ndarray) -> None:
