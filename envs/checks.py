@@ -17,10 +17,12 @@ import numpy as np
 
 
 def _total(action: Any) -> float:
-    array = np.asarray(action)
-    if array.dtype.kind in "iub":  # integers and bools are always finite
+    # In the array's own dtype: a float32 sum that overflows is checked value by value before any refusal.
+    if type(action) is np.ndarray:  # the method skips np.sum's dispatch: this runs every step
+        return 0.0 if action.dtype.kind in "iub" else float(action.sum())
+    if isinstance(action, (int, np.integer)):  # integers are always finite
         return 0.0
-    return float(array.sum(dtype=np.float64))
+    return float(np.sum(action))
 
 
 def _finite(action: Any) -> bool:
@@ -69,11 +71,14 @@ def check_integer_actions(
     :param agents: the agents' names
     :param n_actions: the number of actions (one for all, or one per agent); ``None`` checks no range
     :param meaning: what the actions mean, added to the out-of-range message
-    :return: the actions as ``int64``
+    :return: the actions as integers (``int64``, or their own integer dtype when they were integers)
     :raises ValueError: naming the first agent whose action is not an integer or is out of range
     """
     array = np.asarray(actions)
-    if array.dtype.kind not in "iu":
+    if array.dtype.kind in "iu" and n_actions is not None:
+        if not ((array < 0) | (array >= n_actions)).any():  # the common case: one pass, no copy
+            return array
+    elif array.dtype.kind not in "iu":
         check_finite_actions(array, agents)
         try:
             as_float = array.astype(np.float64)

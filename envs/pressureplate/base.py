@@ -143,6 +143,8 @@ class PlateEnvBase(ParallelEnv):
         except KeyError as err:
             missing = sorted(set(self.possible_agents) - set(actions))
             raise ValueError(f"step() needs an action for every agent; missing {missing}.") from err
+        if all(type(act) is int for act in acts) and min(acts) >= 0 and max(acts) < N_ACTIONS:
+            return acts  # the common case (JointEnv passes ints), without numpy's per-call cost
         try:
             array = np.asarray(acts).reshape(self.n_agents)
         except ValueError as err:
