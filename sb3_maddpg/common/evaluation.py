@@ -8,6 +8,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from stable_baselines3.common.vec_env import VecNormalize
 
 
 class RandomPolicy:
@@ -58,11 +59,15 @@ def evaluate_agents(
     n_episodes: int = 100,
     seed: int = 0,
     deterministic: bool = True,
+    vec_normalize: VecNormalize | None = None,
 ) -> EvaluationResult:
     """Run ``n_episodes`` on a joint env (not vectorised) and collect returns and metrics.
 
     Episode ``k`` resets with seed ``seed + k``, so two policies evaluated with the same seed
-    face the same start states.
+    face the same start states. A model trained under ``VecNormalize(norm_obs=True)`` sees the
+    observations normalised with its training statistics (frozen: evaluation does not update
+    them), as SB3's ``EvalCallback`` arranges with ``sync_envs_normalization``; rewards, returns
+    and metrics stay the env's own.
 
     :param model: anything with SB3's ``predict`` (a model, :class:`RandomPolicy`); it gets
         ``episode_start`` on each episode's first step, so an ensemble draws new sub-policies there
@@ -70,8 +75,13 @@ def evaluate_agents(
     :param n_episodes: number of episodes
     :param seed: seed of the first episode's reset
     :param deterministic: use the deterministic action (no exploration noise or sampling)
+    :param vec_normalize: the observation statistics to act with; by default the model's own
+        (``model.get_vec_normalize_env()``), if it was trained under a ``VecNormalize``
     """
     env = env() if callable(env) and not isinstance(env, gym.Env) else env
+    if vec_normalize is None and hasattr(model, "get_vec_normalize_env"):
+        vec_normalize = model.get_vec_normalize_env()
+    normalize = vec_normalize.normalize_obs if vec_normalize is not None and vec_normalize.norm_obs else None
     returns, agent_returns, lengths = [], [], []
     metrics: dict[str, list[float]] = {}
     for episode in range(n_episodes):
@@ -79,7 +89,8 @@ def evaluate_agents(
         done, total, length, agent_total = False, 0.0, 0, 0.0
         while not done:
             # episode_start, as SB3's evaluate_policy passes it: a policy ensemble redraws its sub-policies.
-            action, _ = model.predict(obs, episode_start=np.array([length == 0]), deterministic=deterministic)
+            policy_obs = obs if normalize is None else normalize(obs)
+            action, _ = model.predict(policy_obs, episode_start=np.array([length == 0]), deterministic=deterministic)
             obs, reward, terminated, truncated, info = env.step(action)
             total, length = total + float(reward), length + 1
             agent_total = agent_total + info.get("agent_rewards", 0.0)

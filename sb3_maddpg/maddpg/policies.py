@@ -149,7 +149,7 @@ class MADDPGPolicy(BasePolicy):
         self.temperature = 1.0
         self._check_options()
         if observation_encoder is not None:
-            observation_encoder.requires_grad_(train_encoder)
+            observation_encoder.requires_grad_(train_encoder).train(train_encoder)
         act_mask = th.zeros(self.n_agents, self.act_dim, dtype=th.bool)
         for i, dim in enumerate(self.agent_spec.act_dims):
             act_mask[i, :dim] = True
@@ -576,4 +576,6 @@ class MADDPGPolicy(BasePolicy):
             return
         for network in self.online_networks:
             network.train(mode)
+        if self.observation_encoder is not None:  # frozen, it always acts as in evaluation (dropout off)
+            self.observation_encoder.train(mode and self.train_encoder)
         self.training = mode
