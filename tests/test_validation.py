@@ -8,6 +8,7 @@ import pytest
 from conftest import SPEAKER_LISTENER, SPREAD
 from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.noise import NormalActionNoise
 
 from sb3_maddpg import IDDPG, MADDPG
@@ -155,10 +156,18 @@ def test_a_replay_buffer_of_other_agents_is_a_clear_error():
     three = MADDPG("MlpPolicy", SPREAD, **SMALL)
     four = MADDPG("MlpPolicy", gym.make(SPREAD, N=4), **SMALL)
     check_replay_buffer_fits(three.replay_buffer, three)
-    with pytest.raises(ValueError, match="does not fit the model: it holds 3 agents, the model has 4"):
+    with pytest.raises(ValueError, match="does not fit this model: it holds 3 agents, the model has 4"):
         check_replay_buffer_fits(three.replay_buffer, four)
     discrete = MADDPG("MlpPolicy", gym.make(SPREAD, continuous_actions=False), **SMALL)
     with pytest.raises(ValueError, match="its actions are Box"):
         check_replay_buffer_fits(three.replay_buffer, discrete)
     with pytest.raises(ValueError, match="not a MultiAgentReplayBuffer"):
         check_replay_buffer_fits(ReplayBuffer(10, three.observation_space, three.action_space), three)
+    two_envs = MADDPG("MlpPolicy", make_vec_env(SPREAD, n_envs=2), **SMALL)
+    with pytest.raises(
+        ValueError, match="buffer.pkl does not fit this model: it was filled by 1 envs, the model steps 2"
+    ):
+        check_replay_buffer_fits(three.replay_buffer, two_envs, source="buffer.pkl")
+    ensemble = MADDPG("MlpPolicy", SPREAD, n_sub_policies=2, **SMALL)
+    with pytest.raises(ValueError, match="it keeps 1 sub-policies per agent, the model has 2"):
+        check_replay_buffer_fits(three.replay_buffer, ensemble)

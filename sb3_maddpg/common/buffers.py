@@ -171,14 +171,18 @@ class MultiAgentReplayBuffer(ReplayBuffer):
         action_space: spaces.Space,
         state_dim: int | None = None,
         n_sub_policies: int = 1,
+        n_envs: int | None = None,
+        source: str = "This replay buffer",
     ) -> None:
         """Raise a clear error when this buffer cannot serve a model with these spaces (a buffer loaded
         from a file into a model of other agents would fail inside ``learn``).
 
         :param observation_space: the model's joint observation space
         :param action_space: the model's joint action space
-        :param state_dim: the global-state size the model's critics use (``None``: none)
+        :param state_dim: the global-state size the model's buffer stores (``None``: none)
         :param n_sub_policies: the model's sub-policies per agent (ensembles)
+        :param n_envs: the number of envs the model steps (``None``: not checked, a model without an env)
+        :param source: what the message calls the buffer (a file name, say)
         """
         problems = []
         n_agents = int(observation_space.shape[0])
@@ -188,30 +192,40 @@ class MultiAgentReplayBuffer(ReplayBuffer):
             problems.append(f"its observations have shape {self.obs_shape}, the model's {observation_space.shape}")
         if self.action_space != action_space:
             problems.append(f"its actions are {self.action_space}, the model's {action_space}")
-        if state_dim is not None and self.state_dim != state_dim:
-            problems.append(f"it stores a global state of size {self.state_dim}, the model needs {state_dim}")
-        if n_sub_policies > 1 and self.n_sub_policies != n_sub_policies:
+        if self.state_dim != state_dim:
+            problems.append(f"it stores a global state of size {self.state_dim}, the model's buffer {state_dim}")
+        if self.n_sub_policies != n_sub_policies:
             problems.append(f"it keeps {self.n_sub_policies} sub-policies per agent, the model has {n_sub_policies}")
+        if n_envs is not None and self.n_envs != n_envs:
+            problems.append(f"it was filled by {self.n_envs} envs, the model steps {n_envs}")
         if problems:
             raise ValueError(
-                "This replay buffer does not fit the model: " + "; ".join(problems) + ". Load the buffer that was "
-                "saved with this model (same env and agents), or start with an empty one."
+                f"{source} does not fit this model: " + "; ".join(problems) + ". Load the buffer saved with this "
+                "model (same env, agents and options), or start with an empty one."
             )
 
 
-def check_replay_buffer_fits(buffer: Any, model: Any) -> None:
+def check_replay_buffer_fits(buffer: Any, model: Any, source: str = "This replay buffer") -> None:
     """Raise a clear error when ``buffer`` (for example one just loaded from a file) cannot serve ``model``.
 
     :param buffer: the replay buffer
-    :param model: a MADDPG-family model (its spaces, replay buffer kwargs and ``n_sub_policies`` are read)
+    :param model: a MADDPG-family model (its spaces, replay buffer kwargs, ``n_sub_policies`` and, when it
+        has an env, ``n_envs`` are read)
+    :param source: what the message calls the buffer (a file name, say)
     """
     if not isinstance(buffer, MultiAgentReplayBuffer):
         raise ValueError(
-            f"The replay buffer is a {type(buffer).__name__}, not a MultiAgentReplayBuffer: the algorithms sample "
+            f"{source} holds a {type(buffer).__name__}, not a MultiAgentReplayBuffer: the algorithms sample "
             "per-agent rewards and terminations. Load a buffer saved by MADDPG or IDDPG."
         )
-    state_dim = getattr(model, "replay_buffer_kwargs", {}).get("state_dim")
-    buffer.check_fits(model.observation_space, model.action_space, state_dim, getattr(model, "n_sub_policies", 1))
+    buffer.check_fits(
+        model.observation_space,
+        model.action_space,
+        (model.replay_buffer_kwargs or {}).get("state_dim"),
+        getattr(model, "n_sub_policies", 1),
+        model.n_envs if model.env is not None else None,
+        source,
+    )
 
 
 #: Below this ratio of the team reward's mean magnitude to the agents', the team's return statistics
