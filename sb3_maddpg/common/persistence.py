@@ -1,4 +1,5 @@
-"""Safe saving and clear loading errors for multi-agent models."""
+"""Saving and loading multi-agent models and replay buffers: atomic writes, no code run from a file
+(see :mod:`~sb3_maddpg.common.safe_serialization`), and clear errors for files that do not fit."""
 
 from __future__ import annotations
 
@@ -10,11 +11,31 @@ import zipfile
 from collections.abc import Callable
 from typing import Any
 
-from stable_baselines3.common.save_util import json_to_data
+import numpy as np
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.save_util import load_from_pkl
 
+from sb3_maddpg.common.buffers import MultiAgentReplayBuffer
+from sb3_maddpg.common.safe_serialization import (
+    FORMAT_VERSION,
+    MANIFEST_MEMBER,
+    NoPlainForm,
+    PickleRequiredError,
+    class_name,
+    decode_entries,
+    from_plain,
+    opt_in_hint,
+    pickle_allowed,
+    plain_forms,
+    resolve_class,
+    to_plain,
+)
 from sb3_maddpg.envs.joint_env import AgentSpec
 
 PathLike = str | pathlib.Path | io.BufferedIOBase
+#: The ``.npz`` member of a saved replay buffer that holds its plain metadata.
+BUFFER_METADATA = "__sb3_maddpg_metadata__"
 
 
 def with_suffix(path: str | pathlib.Path, suffix: str) -> pathlib.Path:
@@ -37,6 +58,7 @@ def write_atomically(path: PathLike, suffix: str, write: Callable[[PathLike], No
         return
     final = with_suffix(path, suffix)
     final.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(final.parent, final.name)
     temporary = final.with_name(f".{final.name}.{os.getpid()}.tmp")
     try:
         write(temporary)
@@ -45,30 +67,267 @@ def write_atomically(path: PathLike, suffix: str, write: Callable[[PathLike], No
         temporary.unlink(missing_ok=True)
 
 
-def read_saved_data(path: PathLike, custom_objects: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Read a saved model's ``data`` (hyperparameters, spaces, agent spec) without its weights.
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
 
+
+def remove_stale_temporaries(folder: str | pathlib.Path, name: str = "*") -> list[pathlib.Path]:
+    """Delete the temporaries that killed writes of :func:`write_atomically` left in ``folder``.
+
+    A temporary is stale when the process that wrote it is gone; one of a live writer is kept.
+
+    :param folder: the folder of the saved files
+    :param name: only the temporaries of this file name (default: of every file)
+    :return: the deleted paths
+    """
+    removed = []
+    for temporary in pathlib.Path(folder).glob(f".{name}.*.tmp"):
+        pid = temporary.name[: -len(".tmp")].rsplit(".", 1)[-1]
+        if pid.isdigit() and int(pid) != os.getpid() and not _process_alive(int(pid)):
+            temporary.unlink(missing_ok=True)
+            removed.append(temporary)
+    return removed
+
+
+def read_archive(path: PathLike) -> tuple[PathLike, dict[str, Any], dict[str, Any]]:
+    """Read a saved model's ``data`` JSON and the plain-form manifest, without unpickling anything.
+
+    :return: what to hand SB3's loader (the path, or the bytes of a file object, which is read once),
+        the parsed ``data`` entries, and the manifest (empty for a file saved before it existed)
     :raises ValueError: when the file is missing its data or is not a readable model archive
     """
     if isinstance(path, io.BufferedIOBase):
-        return {}
-    archive = with_suffix(path, "zip")
-    if not archive.exists():
-        raise FileNotFoundError(f"No saved model at {archive}.")
+        source: PathLike = io.BytesIO(path.read())
+        name = "the model file"
+    else:
+        source = with_suffix(path, "zip")
+        name = str(source)
+        if not source.exists():
+            raise FileNotFoundError(f"No saved model at {source}.")
     try:
-        with zipfile.ZipFile(archive) as zf:
-            if "data" not in zf.namelist() or "policy.pth" not in zf.namelist():
+        with zipfile.ZipFile(source) as zf:
+            members = zf.namelist()
+            if "data" not in members or "policy.pth" not in members:
                 raise ValueError("it has no 'data' or 'policy.pth' entry")
-            text = zf.read("data").decode()
             bad_member = zf.testzip()
             if bad_member is not None:
                 raise ValueError(f"the entry {bad_member!r} fails its checksum")
-        return json_to_data(text, custom_objects=custom_objects)
+            raw = json.loads(zf.read("data").decode())
+            manifest = json.loads(zf.read(MANIFEST_MEMBER).decode()) if MANIFEST_MEMBER in members else {}
     except (zipfile.BadZipFile, ValueError, json.JSONDecodeError, EOFError, OSError) as error:
         raise ValueError(
-            f"{archive} is not a readable sb3-maddpg model (truncated or corrupt: {error}). "
+            f"{name} is not a readable sb3-maddpg model (truncated or corrupt: {error}). "
             "Load an earlier checkpoint (CheckpointCallback keeps them) or save the model again."
         ) from error
+    if isinstance(source, io.BytesIO):
+        source.seek(0)
+    return source, raw, manifest
+
+
+def read_model_data(
+    algorithm: type[BaseAlgorithm],
+    path: PathLike,
+    custom_objects: dict[str, Any] | None = None,
+    allow_pickle: bool | None = None,
+) -> tuple[PathLike, dict[str, Any]]:
+    """A saved model's entries, each deserialised once and without running code from the file
+    unless ``allow_pickle`` (or :data:`~sb3_maddpg.common.safe_serialization.ALLOW_PICKLE_ENV_VAR`).
+
+    Handing every entry to SB3's ``load`` as ``custom_objects`` keeps SB3 from unpickling any.
+
+    :param algorithm: the class whose ``load`` reads the file (checked against the file's algorithm)
+    :param path: the file
+    :param custom_objects: SB3's replacements by key (used instead of the file's entries)
+    :param allow_pickle: the opt-in to unpickle entries with no plain form (``None``: the environment variable)
+    :return: what to hand SB3's loader, and every entry of the file's ``data``
+    """
+    source, raw, manifest = read_archive(path)
+    loader = f"{algorithm.__name__}.load"
+    name = "the model file" if isinstance(source, io.BytesIO) else str(source)
+    data = decode_entries(raw, manifest.get("plain", {}), custom_objects, pickle_allowed(allow_pickle), name, loader)
+    check_algorithm(algorithm, manifest.get("algorithm"), data.get("policy_class"), name)
+    return source, data
+
+
+def check_algorithm(algorithm: type[BaseAlgorithm], saved: str | None, policy_class: Any, source: str) -> None:
+    """Refuse a file of another algorithm (an IDDPG file given to ``MADDPG.load``, or the reverse).
+
+    :param algorithm: the loading class
+    :param saved: the algorithm's name the file records (``None`` in files saved before it did)
+    :param policy_class: the file's policy class
+    :param source: the file, for the message
+    """
+    expected = getattr(algorithm, "policy_aliases", {}).get("MlpPolicy")
+    ours = algorithm.__module__.startswith("sb3_maddpg.")
+    problem = None
+    if saved is not None and ours and saved != algorithm.__name__:
+        problem = f"it holds a {saved} model"
+    elif isinstance(policy_class, type) and isinstance(expected, type):
+        centralised = getattr(policy_class, "centralised_critic", None)
+        if not issubclass(policy_class, expected) or centralised != getattr(expected, "centralised_critic", None):
+            kind = "centralised" if centralised else "local"
+            problem = f"its policy class is {policy_class.__name__} ({kind} critics)"
+    if problem is not None:
+        raise ValueError(
+            f"{source} cannot be loaded with {algorithm.__name__}.load: {problem}, and {algorithm.__name__} would "
+            f"train it as another algorithm. Load it with the class that saved it (MADDPG.load or IDDPG.load)."
+        )
+
+
+def save_model(
+    model: BaseAlgorithm,
+    path: PathLike,
+    exclude: list[str] | None = None,
+    include: list[str] | None = None,
+    extra_members: dict[str, bytes] | None = None,
+) -> None:
+    """SB3's ``save``, atomically, with the plain forms of SB3's pickled entries beside them.
+
+    :param model: the model
+    :param path: the destination (``.zip`` is added when it has no suffix)
+    :param exclude: SB3's ``exclude``
+    :param include: SB3's ``include``
+    :param extra_members: more zip members (name -> bytes), e.g. a checkpoint's resume state
+    """
+
+    def write(target: PathLike) -> None:
+        sb3_file = io.BytesIO()
+        BaseAlgorithm.save(model, sb3_file, exclude, include)
+        with zipfile.ZipFile(sb3_file) as source:
+            raw = json.loads(source.read("data").decode())
+            pickled = [key for key, item in raw.items() if isinstance(item, dict) and ":serialized:" in item]
+            manifest = {
+                "format_version": FORMAT_VERSION,
+                "algorithm": type(model).__name__,
+                "plain": plain_forms(vars(model), pickled),
+            }
+            with zipfile.ZipFile(target, "w") as out:
+                for info in source.infolist():
+                    out.writestr(info, source.read(info.filename))
+                out.writestr(MANIFEST_MEMBER, json.dumps(manifest))
+                for name, payload in (extra_members or {}).items():
+                    out.writestr(name, payload)
+
+    write_atomically(path, "zip", write)
+
+
+# -- replay buffers ----------------------------------------------------------------------------------
+def write_replay_buffer(buffer: ReplayBuffer, path: PathLike, num_timesteps: int | None = None) -> None:
+    """Save a replay buffer as NumPy arrays (``np.savez``) and plain metadata, atomically.
+
+    SB3's path convention is kept (``.pkl`` is added when the path has none) so that SB3's and
+    rl-zoo3's file names still work; the content is a ``.npz`` archive, which
+    :func:`read_replay_buffer` loads with ``allow_pickle=False``.
+
+    :param buffer: the buffer
+    :param path: the destination
+    :param num_timesteps: the model's step count, recorded so that a buffer is matched to its model
+    """
+    arrays = {name: value for name, value in vars(buffer).items() if isinstance(value, np.ndarray)}
+    try:
+        attributes = {name: to_plain(value) for name, value in vars(buffer).items() if name not in arrays}
+    except NoPlainForm as error:
+        raise ValueError(
+            f"The replay buffer's attributes have no plain form ({error}); save it with "
+            "stable_baselines3.common.save_util.save_to_pkl if you accept that loading it will need allow_pickle=True."
+        ) from None
+    metadata = {
+        "format_version": FORMAT_VERSION,
+        "class": class_name(type(buffer)),
+        "num_timesteps": num_timesteps,
+        "attributes": attributes,
+    }
+
+    def write(target: PathLike) -> None:
+        file = target if isinstance(target, io.BufferedIOBase) else open(target, "wb")  # noqa: SIM115
+        try:
+            np.savez(file, **{BUFFER_METADATA: np.array(json.dumps(metadata))}, **arrays)
+        finally:
+            if file is not target:
+                file.close()
+
+    write_atomically(path, "pkl", write)
+
+
+def _buffer_path(path: PathLike) -> PathLike:
+    if isinstance(path, io.BufferedIOBase):
+        return path
+    path = pathlib.Path(path)
+    if not path.exists() and not path.suffix and path.with_suffix(".pkl").exists():
+        return path.with_suffix(".pkl")
+    if not path.exists():
+        raise FileNotFoundError(f"No replay buffer at {path}.")
+    return path
+
+
+def read_replay_buffer(
+    path: PathLike, allow_pickle: bool | None = None, loader: str = "load_replay_buffer"
+) -> tuple[ReplayBuffer, dict[str, Any]]:
+    """Load a replay buffer written by :func:`write_replay_buffer`, running no code from the file.
+
+    A pickled buffer (SB3's format, and sb3-maddpg's before this one) is unpickled only with the opt-in.
+
+    :return: the buffer and its metadata (empty for a pickled buffer)
+    :raises PickleRequiredError: for a pickled buffer without the opt-in
+    """
+    path = _buffer_path(path)
+    file = path if isinstance(path, io.BufferedIOBase) else open(path, "rb")  # noqa: SIM115
+    try:
+        start = file.tell()
+        is_npz = file.read(4) == b"PK\x03\x04"
+        file.seek(start)
+        if not is_npz:
+            if not pickle_allowed(allow_pickle):
+                raise PickleRequiredError(f"{path} is a pickled replay buffer. {opt_in_hint(loader)}")
+            buffer = load_from_pkl(file)
+            if not isinstance(buffer, ReplayBuffer):
+                raise ValueError(f"{path} holds a {type(buffer).__name__}, not a replay buffer.")
+            return buffer, {}
+        with np.load(file, allow_pickle=False) as archive:
+            metadata = json.loads(archive[BUFFER_METADATA].item())
+            buffer_class = resolve_class(metadata["class"])
+            if not issubclass(buffer_class, ReplayBuffer):
+                raise ValueError(f"{path} names {metadata['class']!r}, which is not a replay buffer.")
+            buffer = buffer_class.__new__(buffer_class)
+            vars(buffer).update({name: from_plain(value) for name, value in metadata["attributes"].items()})
+            vars(buffer).update({name: archive[name] for name in archive.files if name != BUFFER_METADATA})
+    finally:
+        if file is not path:
+            file.close()
+    return buffer, metadata
+
+
+def check_replay_buffer_fits(buffer: ReplayBuffer, model: BaseAlgorithm, source: str) -> None:
+    """Refuse a buffer another model made: other spaces, agents, envs, state or sub-policies.
+
+    :raises ValueError: naming what differs
+    """
+    agent_spec = getattr(model, "agent_spec", None)
+    expected = {
+        "observation space": (buffer.observation_space, model.observation_space),
+        "action space": (buffer.action_space, model.action_space),
+        "number of agents": (getattr(buffer, "n_agents", None), agent_spec.n_agents if agent_spec else None),
+        "number of sub-policies": (getattr(buffer, "n_sub_policies", 1), getattr(model, "n_sub_policies", 1)),
+    }
+    if model.env is not None:
+        expected["number of envs"] = (buffer.n_envs, model.n_envs)
+    wanted_state = model.replay_buffer_kwargs.get("state_dim") if model.replay_buffer_kwargs else None
+    if isinstance(model.replay_buffer, MultiAgentReplayBuffer):
+        expected["global state size"] = (getattr(buffer, "state_dim", None), wanted_state)
+    if isinstance(model.replay_buffer, MultiAgentReplayBuffer) and not isinstance(buffer, MultiAgentReplayBuffer):
+        raise ValueError(f"{source} holds a {type(buffer).__name__}; this model needs a MultiAgentReplayBuffer.")
+    for what, (saved, wanted) in expected.items():
+        if saved is not None and wanted is not None and saved != wanted:
+            raise ValueError(
+                f"{source} does not fit this model: its {what} is {saved}, the model's is {wanted}. "
+                "Load the buffer saved with this model (same env, agents and options)."
+            )
 
 
 def check_agent_spec(saved: AgentSpec | None, current: AgentSpec | None) -> None:
@@ -95,3 +354,29 @@ def check_agent_spec(saved: AgentSpec | None, current: AgentSpec | None) -> None
         f"This model does not fit the env: {problem}.\n  model: {saved.describe()}\n  env:   {current.describe()}\n"
         "Use the env the model was trained on (same scenario and agent count), or train a new model."
     )
+
+
+def read_replay_buffer_into(
+    model: BaseAlgorithm, path: PathLike, allow_pickle: bool | None = None, check_timesteps: bool = True
+) -> None:
+    """The body of ``load_replay_buffer``: read safely, check the fit, and install the buffer.
+
+    :param model: the model the buffer goes into
+    :param path: the file
+    :param allow_pickle: the opt-in for pickled buffers
+    :param check_timesteps: refuse a buffer saved at another step than the (trained) model's
+    """
+    loader = f"{type(model).__name__}.load_replay_buffer"
+    source = "the replay buffer file" if isinstance(path, io.BufferedIOBase) else str(path)
+    buffer, metadata = read_replay_buffer(path, allow_pickle, loader)
+    saved_at = metadata.get("num_timesteps")
+    if check_timesteps and saved_at is not None and model.num_timesteps > 0 and saved_at != model.num_timesteps:
+        raise ValueError(
+            f"{source} was saved at step {saved_at}, but this model is at step {model.num_timesteps}: they are not "
+            "one checkpoint (rl-zoo3's -i loads whatever replay_buffer.pkl lies beside the model). Load the buffer "
+            "saved with this model, resume with sb3_maddpg.common.checkpoints (sb3-maddpg train --resume), or pass "
+            "check_timesteps=False to use this buffer anyway."
+        )
+    check_replay_buffer_fits(buffer, model, source)
+    buffer.device = model.device
+    model.replay_buffer = buffer

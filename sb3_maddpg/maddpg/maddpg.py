@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import math
 import pathlib
 from collections import deque
@@ -22,7 +23,13 @@ from sb3_maddpg.common.batched import clip_grad_norm_per_member
 from sb3_maddpg.common.buffers import MultiAgentReplayBuffer
 from sb3_maddpg.common.ensembles import as_sub_policy_indices, draw_sub_policies, team_index
 from sb3_maddpg.common.gumbel import check_estimator
-from sb3_maddpg.common.persistence import check_agent_spec, read_saved_data, write_atomically
+from sb3_maddpg.common.persistence import (
+    check_agent_spec,
+    read_model_data,
+    read_replay_buffer_into,
+    save_model,
+    write_replay_buffer,
+)
 from sb3_maddpg.common.schedules import make_schedule
 from sb3_maddpg.envs.joint_env import AgentSpec
 from sb3_maddpg.maddpg.policies import MADDPGPolicy
@@ -563,20 +570,69 @@ class MADDPG(OffPolicyAlgorithm):
     def save(
         self, path: str | pathlib.Path, exclude: list[str] | None = None, include: list[str] | None = None
     ) -> None:
-        """Save the model atomically (a temporary file renamed into place): a crash never
-        leaves a truncated file where a good checkpoint was."""
-        write_atomically(path, "zip", lambda target: super(MADDPG, self).save(target, exclude, include))
+        """Save the model atomically (a temporary file renamed into place: a crash never leaves a
+        truncated file where a good checkpoint was), with plain-data forms of SB3's pickled entries
+        so that :meth:`load` runs no code from the file (see :mod:`~sb3_maddpg.common.safe_serialization`)."""
+        save_model(self, path, exclude, include)
 
     def save_replay_buffer(self, path: str | pathlib.Path) -> None:
-        write_atomically(path, "pkl", lambda target: super(MADDPG, self).save_replay_buffer(target))
+        """Save the replay buffer atomically as NumPy arrays and plain metadata (no pickle)."""
+        write_replay_buffer(self.replay_buffer, path, self.num_timesteps)
+
+    def load_replay_buffer(
+        self,
+        path: str | pathlib.Path,
+        truncate_last_traj: bool = True,
+        allow_pickle: bool | None = None,
+        check_timesteps: bool = True,
+    ) -> None:
+        """Load a replay buffer saved by :meth:`save_replay_buffer`, running no code from the file.
+
+        :param path: the file
+        :param truncate_last_traj: SB3's option for ``HerReplayBuffer`` (unused here)
+        :param allow_pickle: the opt-in to unpickle a buffer in SB3's pickle format (saved by SB3,
+            or by sb3-maddpg before this format); ``None``: the environment variable
+            ``SB3_MADDPG_ALLOW_PICKLE``
+        :param check_timesteps: refuse a buffer saved at another step than this trained model's
+            (as rl-zoo3's ``-i`` would load any ``replay_buffer.pkl`` beside a checkpoint)
+        :raises ValueError: for a buffer of other spaces, agents, envs or options, or of another step
+        """
+        read_replay_buffer_into(self, path, allow_pickle, check_timesteps)
 
     @classmethod
-    def load(cls, path: str | pathlib.Path, env: GymEnv | None = None, **kwargs: Any):  # type: ignore[override]
-        """Load a model; a model/env mismatch or a corrupt file raises a clear ``ValueError``."""
-        data = read_saved_data(path, kwargs.get("custom_objects"))
+    def load(  # type: ignore[override]
+        cls,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        allow_pickle: bool | None = None,
+        **kwargs: Any,
+    ):
+        """SB3's ``load``, running no code from the file unless ``allow_pickle``.
+
+        Every entry is rebuilt from its plain form; entries that have none (a custom callable or
+        class, or any entry of a file saved before plain forms existed) are unpickled only with the
+        opt-in, once. A model/env mismatch, a file of another algorithm or a corrupt file raises a
+        clear ``ValueError``.
+
+        :param allow_pickle: unpickle entries without a plain form (runs code from the file: only
+            for files you trust); ``None``: the environment variable ``SB3_MADDPG_ALLOW_PICKLE``
+        """
+        source, data = read_model_data(cls, path, custom_objects, allow_pickle)
         if env is not None:
             check_agent_spec(data.get("agent_spec"), cls._agent_spec_of(cls._wrap_env(env, 0)))
-        return super().load(path, env=env, **kwargs)
+        return super().load(
+            source,
+            env=env,
+            device=device,
+            custom_objects=data,  # every entry: SB3 unpickles none of them again
+            print_system_info=print_system_info,
+            force_reset=force_reset,
+            **kwargs,
+        )
 
     def learn(
         self: SelfMADDPG,
