@@ -1,0 +1,440 @@
+"""Checkpoints a killed run resumes from, with nothing lost.
+
+:class:`ResumableCheckpointCallback` (SB3's ``CheckpointCallback``, completed) writes, every
+``save_freq`` steps, the model (with its optimizers, ``num_timesteps`` and ``_n_updates``), the
+replay buffer, and a resume state: the RNG states (Python, NumPy, torch, the action space's),
+the action noise (in the model), ``VecNormalize``'s statistics, and for each env what rebuilds its
+state: the RNG states before the current episode's reset and the actions since
+(:class:`EpisodeRecorder`). Each file is written atomically; stale temporaries of killed writes
+are removed at the next save and at resume.
+
+:func:`resume` loads the latest checkpoint onto a fresh env and :func:`learn_to` trains to the
+same total budget::
+
+    model = resume("logs/checkpoints", make_vec_env(...))
+    learn_to(model, 100_000, callback=ResumableCheckpointCallback(1000, "logs/checkpoints"))
+
+A checkpoint is taken where SB3's loop is in a consistent state: at the start of the rollout after
+the step that reached ``save_freq`` (SB3 calls ``on_step`` before it stores that step's transition),
+after that rollout's gradient steps. A run resumed from it takes the same steps with the same
+random numbers as the uninterrupted run: ``num_timesteps``, ``_n_updates`` and the final
+parameters are bit-identical when every env replays its episode exactly (envs whose ``step``
+depends only on the action and the env's own NumPy generators, as all of this package's do).
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import random
+import re
+import warnings
+import zipfile
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import CheckpointCallback
+from stable_baselines3.common.running_mean_std import RunningMeanStd
+from stable_baselines3.common.type_aliases import MaybeCallback
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecNormalize
+
+from sb3_maddpg.common.persistence import remove_stale_temporaries, save_model, with_suffix
+from sb3_maddpg.common.safe_serialization import MANIFEST_MEMBER, from_plain, to_plain
+
+#: The zip member of a checkpoint that holds its resume state.
+RESUME_MEMBER = "sb3_maddpg_resume.json"
+_STEPS = re.compile(r"_(\d+)_steps\.zip$")
+
+
+# -- env state: the episode so far ------------------------------------------------------------------
+def _generators(root: Any, max_depth: int = 8) -> dict[str, Any]:
+    """Every NumPy generator reachable from ``root`` through attributes, lists and dicts, by path."""
+    found: dict[str, Any] = {}
+    seen: set[int] = set()
+
+    def visit(value: Any, path: str, depth: int) -> None:
+        if isinstance(value, (np.random.Generator, np.random.RandomState)):
+            found.setdefault(path, value)
+            return
+        if depth > max_depth or id(value) in seen or isinstance(value, (np.ndarray, th.Tensor, th.nn.Module, type)):
+            return
+        if isinstance(value, (str, bytes, int, float, bool)) or value is None:
+            return
+        seen.add(id(value))
+        if isinstance(value, dict):
+            items = [(f"{path}[{key!r}]", item) for key, item in value.items() if isinstance(key, (str, int))]
+        elif isinstance(value, (list, tuple)):
+            items = [(f"{path}[{i}]", item) for i, item in enumerate(value)]
+        elif hasattr(value, "__dict__"):
+            items = [(f"{path}.{name}", item) for name, item in vars(value).items()]
+        else:
+            return
+        for item_path, item in items:
+            visit(item, item_path, depth + 1)
+
+    visit(root, "env", 0)
+    return found
+
+
+def _generator_state(generator: Any) -> Any:
+    if isinstance(generator, np.random.Generator):
+        return generator.bit_generator.state
+    return generator.get_state(legacy=False)
+
+
+def _set_generator_state(generator: Any, state: Any) -> None:
+    if isinstance(generator, np.random.Generator):
+        generator.bit_generator.state = state
+    else:
+        generator.set_state(state)
+
+
+class EpisodeRecorder(gym.Wrapper):
+    """Records what rebuilds the env's state: its generators' states before the last reset, that
+    reset's seed, and the actions since. :meth:`replay_episode` replays them on a fresh env.
+
+    :class:`ResumableCheckpointCallback` and :func:`resume` add it to the envs of a
+    ``DummyVecEnv`` themselves; with a ``SubprocVecEnv`` pass ``wrapper_class=EpisodeRecorder``
+    to ``make_vec_env`` (else a resumed env starts a new episode, and the run is not exact).
+    """
+
+    def __init__(self, env: gym.Env, seed: int | None = None) -> None:
+        super().__init__(env)
+        self.record: dict[str, Any] = {"seed": seed, "generators": None, "actions": []}
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        generators = {path: _generator_state(g) for path, g in _generators(self.env).items()}
+        self.record = {"seed": seed, "options": options, "generators": generators, "actions": []}
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, action: Any):
+        self.record["actions"].append(np.array(action, copy=True))
+        return self.env.step(action)
+
+    def episode_record(self) -> dict[str, Any]:
+        """The record in plain data (see :mod:`~sb3_maddpg.common.safe_serialization`)."""
+        return to_plain(self.record)
+
+    def replay_episode(self, record: dict[str, Any]) -> np.ndarray | None:
+        """Rebuild the recorded episode's state: reset as recorded, then take its actions.
+
+        :param record: an :meth:`episode_record`
+        :return: the observation reached, or ``None`` when the record cannot be replayed (the
+            episode began before the recorder was added, unseeded): the env is then just reset
+        """
+        record = from_plain(record)
+        if record["seed"] is None and record["generators"] is None:
+            return None
+        self.env.reset(seed=0 if record["seed"] is None else record["seed"])  # creates the generators
+        generators = _generators(self.env)
+        for path, state in (record["generators"] or {}).items():
+            if path in generators:
+                _set_generator_state(generators[path], state)
+        obs, _ = self.reset(seed=record["seed"], options=record.get("options"))
+        for action in record["actions"]:
+            obs, *_ = self.step(action)
+        return obs
+
+
+def _base_vec_env(env: VecEnv) -> VecEnv:
+    while isinstance(env, VecEnvWrapper):
+        env = env.venv
+    return env
+
+
+def add_episode_recorders(model: BaseAlgorithm) -> bool:
+    """Make every env of ``model`` record its episode (see :class:`EpisodeRecorder`).
+
+    A ``DummyVecEnv``'s envs are wrapped in place; the current episode of each is the one its
+    seeded reset began (SB3 seeds env ``i`` with ``seed + i``). Other VecEnvs must have been made
+    with the recorder.
+
+    :return: whether every env records its episode
+    """
+    venv = _base_vec_env(model.get_env())
+    if isinstance(venv, DummyVecEnv):
+        for i, env in enumerate(venv.envs):
+            if not _find_recorder(env):
+                venv.envs[i] = EpisodeRecorder(env, None if model.seed is None else model.seed + i)
+        return True
+    return all(venv.env_is_wrapped(EpisodeRecorder))
+
+
+def _find_recorder(env: gym.Env) -> EpisodeRecorder | None:
+    while isinstance(env, gym.Wrapper):
+        if isinstance(env, EpisodeRecorder):
+            return env
+        env = env.env
+    return None
+
+
+# -- the resume state ---------------------------------------------------------------------------------
+def _vec_normalize_state(env: VecNormalize) -> dict[str, Any]:
+    state = {"ret_rms": to_plain(vars(env.ret_rms)), "returns": to_plain(env.returns)}
+    if isinstance(env.obs_rms, RunningMeanStd):
+        state["obs_rms"] = to_plain(vars(env.obs_rms))
+    return state
+
+
+def _set_vec_normalize_state(env: VecNormalize, state: dict[str, Any]) -> None:
+    vars(env.ret_rms).update(from_plain(state["ret_rms"]))
+    env.returns = from_plain(state["returns"])
+    if "obs_rms" in state:
+        vars(env.obs_rms).update(from_plain(state["obs_rms"]))
+
+
+def resume_state(model: BaseAlgorithm) -> dict[str, Any]:
+    """What a checkpoint holds besides the model file: RNG states, env records, VecNormalize's statistics."""
+    records = _base_vec_env(model.get_env()).env_method("episode_record") if add_episode_recorders(model) else None
+    state: dict[str, Any] = {
+        "num_timesteps": model.num_timesteps,
+        "n_updates": model._n_updates,
+        "total_timesteps": model._total_timesteps,
+        "python_random": to_plain(random.getstate()),
+        "numpy_random": to_plain(np.random.get_state(legacy=False)),  # noqa: NPY002 - SB3 uses the global one
+        "torch_random": to_plain(th.get_rng_state()),
+        "torch_cuda_random": to_plain(th.cuda.get_rng_state_all()) if th.cuda.is_available() else None,
+        "action_space_random": _generator_state(model.action_space.np_random),
+        "env_episodes": records,
+        "rollout_sub_policies": to_plain(getattr(model, "_rollout_sub_policies", None)),
+    }
+    vec_normalize = model.get_vec_normalize_env()
+    if vec_normalize is not None:
+        state["vec_normalize"] = _vec_normalize_state(vec_normalize)
+    return state
+
+
+def _restore_random_states(model: BaseAlgorithm, state: dict[str, Any]) -> None:
+    python_state = from_plain(state["python_random"])
+    random.setstate((python_state[0], tuple(python_state[1]), python_state[2]))
+    np.random.set_state(from_plain(state["numpy_random"]))  # noqa: NPY002
+    th.set_rng_state(from_plain(state["torch_random"]))
+    if state.get("torch_cuda_random") is not None and th.cuda.is_available():
+        th.cuda.set_rng_state_all(from_plain(state["torch_cuda_random"]))
+    _set_generator_state(model.action_space.np_random, state["action_space_random"])
+
+
+def _replay_envs(model: BaseAlgorithm, records: list[dict[str, Any]] | None) -> None:
+    """Bring each env to its checkpointed state; warn where that cannot be exact."""
+    venv = _base_vec_env(model.get_env())
+    if records is None or not add_episode_recorders(model) or len(records) != venv.num_envs:
+        warnings.warn(
+            "The checkpoint has no episode record of every env (a VecEnv made without EpisodeRecorder, or "
+            "another number of envs): the resumed envs start new episodes, and the run is not bit-identical.",
+            stacklevel=3,
+        )
+        model._last_obs = None  # SB3 resets the env in learn()
+        return
+    expected = model._last_original_obs if model.get_vec_normalize_env() is not None else model._last_obs
+    for i, record in enumerate(records):
+        (obs,) = venv.env_method("replay_episode", record, indices=[i])
+        if obs is None or not np.array_equal(np.asarray(obs), expected[i]):
+            warnings.warn(
+                f"Env {i} did not replay to the checkpoint's observation (an env whose steps draw from a source "
+                "the recorder does not see, or an unseeded first episode): the resumed run continues from the "
+                "checkpoint's observation but is not bit-identical.",
+                stacklevel=3,
+            )
+    venv._reset_seeds()  # load() seeded the VecEnv for a reset that the replay made instead
+
+
+# -- writing and finding checkpoints -------------------------------------------------------------------------
+def save_checkpoint(model: BaseAlgorithm, path: str | pathlib.Path, replay_buffer_path: str | pathlib.Path | None):
+    """Write a resumable checkpoint: the replay buffer first, then the model file with the resume
+    state (the model file, renamed into place last, marks the checkpoint complete).
+
+    :param model: the model
+    :param path: the model file (``.zip``)
+    :param replay_buffer_path: the replay buffer file (``None``: no buffer, and a resumed run starts
+        with an empty one)
+    """
+    path = with_suffix(path, "zip")
+    state = resume_state(model)
+    if replay_buffer_path is not None:
+        replay_buffer_path = with_suffix(replay_buffer_path, "pkl")
+        model.save_replay_buffer(replay_buffer_path)
+        state["replay_buffer"] = replay_buffer_path.name
+    save_model(model, path, extra_members={RESUME_MEMBER: json.dumps(state).encode()})
+
+
+def read_resume_state(path: str | pathlib.Path) -> dict[str, Any]:
+    """The resume state of a checkpoint.
+
+    :raises ValueError: for a model file that is not a resumable checkpoint
+    """
+    with zipfile.ZipFile(path) as zf:
+        if RESUME_MEMBER not in zf.namelist():
+            raise ValueError(
+                f"{path} is a model file but not a resumable checkpoint (no replay buffer, RNG or env state): "
+                "write checkpoints with sb3_maddpg.common.checkpoints.ResumableCheckpointCallback "
+                "(`sb3-maddpg train --save-freq N` does)."
+            )
+        state = json.loads(zf.read(RESUME_MEMBER).decode())
+        state["algorithm"] = json.loads(zf.read(MANIFEST_MEMBER).decode()).get("algorithm")
+    return state
+
+
+def latest_checkpoint(folder: str | pathlib.Path) -> pathlib.Path:
+    """The newest complete resumable checkpoint in ``folder`` or its sub-folders (by write time, then steps).
+
+    :raises FileNotFoundError: when there is none
+    """
+    candidates = []
+    for path in pathlib.Path(folder).rglob("*_steps.zip"):
+        try:
+            state = read_resume_state(path)
+        except (ValueError, zipfile.BadZipFile, OSError, KeyError):
+            continue
+        if state.get("replay_buffer") and not (path.parent / state["replay_buffer"]).exists():
+            continue  # its buffer was pruned (keep_replay_buffers)
+        match = _STEPS.search(path.name)
+        candidates.append((path.stat().st_mtime_ns, int(match.group(1)) if match else 0, str(path)))
+    if not candidates:
+        raise FileNotFoundError(
+            f"No resumable checkpoint under {folder}: train with ResumableCheckpointCallback "
+            "(`sb3-maddpg train --save-freq N`) to write them."
+        )
+    return pathlib.Path(max(candidates)[2])
+
+
+def resume(
+    path: str | pathlib.Path,
+    env: Any,
+    algorithm: type[BaseAlgorithm] | None = None,
+    device: th.device | str = "auto",
+    allow_pickle: bool | None = None,
+    **kwargs: Any,
+) -> BaseAlgorithm:
+    """Load a checkpoint (or the latest one in a folder) onto a fresh env, as it was when saved.
+
+    Then train with :func:`learn_to` (or ``model.learn(n, reset_num_timesteps=False)``): the step
+    count goes on from the checkpoint, and ``learning_starts`` is not repeated.
+
+    :param path: a checkpoint written by :class:`ResumableCheckpointCallback`, or a folder of them
+    :param env: the training env, made as for the interrupted run (same VecEnv kind and count)
+    :param algorithm: the class (default: the one the checkpoint records)
+    :param device: the torch device
+    :param allow_pickle: :meth:`~sb3_maddpg.maddpg.MADDPG.load`'s opt-in (needed only for entries
+        without a plain form)
+    :param kwargs: more :meth:`~sb3_maddpg.maddpg.MADDPG.load` arguments (``tensorboard_log``, ...)
+    """
+    path = pathlib.Path(path)
+    if path.is_dir():
+        remove_stale_temporaries(path)
+        path = latest_checkpoint(path)
+    remove_stale_temporaries(path.parent)
+    state = read_resume_state(path)
+    if algorithm is None:
+        from sb3_maddpg.zoo.registration import ZOO_ALGOS
+
+        algorithm = {cls.__name__: cls for cls in ZOO_ALGOS.values()}.get(state["algorithm"])
+        if algorithm is None:
+            raise ValueError(f"{path} holds a {state['algorithm']} model: pass its class as algorithm=.")
+    model = algorithm.load(path, env=env, device=device, force_reset=False, allow_pickle=allow_pickle, **kwargs)
+    if state.get("replay_buffer"):
+        if not (path.parent / state["replay_buffer"]).exists():
+            raise FileNotFoundError(
+                f"The replay buffer of {path} ({state['replay_buffer']}) is gone (keep_replay_buffers prunes old "
+                "ones): resume from a newer checkpoint, e.g. resume(folder) picks the latest complete one."
+            )
+        model.load_replay_buffer(path.parent / state["replay_buffer"], allow_pickle=allow_pickle)
+    if state.get("rollout_sub_policies") is not None:
+        model._rollout_sub_policies = from_plain(state["rollout_sub_policies"])
+    vec_normalize = model.get_vec_normalize_env()
+    if vec_normalize is not None and "vec_normalize" in state:
+        _set_vec_normalize_state(vec_normalize, state["vec_normalize"])
+    _replay_envs(model, state["env_episodes"])
+    _restore_random_states(model, state)  # last: loading and replaying may draw from the global generators
+    return model
+
+
+def learn_to(model: BaseAlgorithm, total_timesteps: int, callback: MaybeCallback = None, **kwargs: Any):
+    """Train a resumed model until ``num_timesteps`` reaches ``total_timesteps`` (the run's budget).
+
+    :param model: a model from :func:`resume` (or any model: a fresh one trains the whole budget)
+    :param total_timesteps: the total budget of the run, counted from its first step
+    :param callback: SB3 callbacks
+    :param kwargs: more ``learn`` arguments (``log_interval``, ``tb_log_name``, ``progress_bar``)
+    """
+    remaining = total_timesteps - model.num_timesteps
+    if remaining <= 0:
+        return model
+    return model.learn(remaining, callback=callback, reset_num_timesteps=model.num_timesteps == 0, **kwargs)
+
+
+class ResumableCheckpointCallback(CheckpointCallback):
+    """SB3's ``CheckpointCallback``, with everything a killed run needs to resume (see the module).
+
+    Checkpoints are named as SB3's (``{name_prefix}_{steps}_steps.zip`` and
+    ``{name_prefix}_replay_buffer_{steps}_steps.pkl``), so rl-zoo3's ``enjoy --load-checkpoint``
+    finds them; the schedule follows ``num_timesteps``, so a resumed run keeps it.
+
+    :param save_freq: save every ``save_freq`` calls (steps of the VecEnv, as SB3's)
+    :param save_path: the folder
+    :param name_prefix: the file names' prefix
+    :param save_replay_buffer: save the replay buffer too (without it a resumed run starts empty)
+    :param save_vecnormalize: also write SB3's ``vecnormalize`` file (the statistics are in the
+        checkpoint anyway)
+    :param keep_replay_buffers: keep the replay buffers of only the newest checkpoints (``None``:
+        all); older model files are kept
+    :param verbose: 0 silent, 2 a line per checkpoint
+    """
+
+    def __init__(
+        self,
+        save_freq: int,
+        save_path: str,
+        name_prefix: str = "rl_model",
+        save_replay_buffer: bool = True,
+        save_vecnormalize: bool = False,
+        keep_replay_buffers: int | None = 2,
+        verbose: int = 0,
+    ) -> None:
+        super().__init__(save_freq, save_path, name_prefix, save_replay_buffer, save_vecnormalize, verbose)
+        self.keep_replay_buffers = keep_replay_buffers
+        self._pending = False
+        self._saved_buffers: list[pathlib.Path] = []
+
+    def _init_callback(self) -> None:
+        super()._init_callback()
+        remove_stale_temporaries(self.save_path)
+        if not add_episode_recorders(self.model):
+            warnings.warn(
+                "The VecEnv's envs do not record their episodes (make it with wrapper_class=EpisodeRecorder): "
+                "checkpoints will resume, but not bit-identically.",
+                stacklevel=2,
+            )
+
+    def _on_step(self) -> bool:
+        if (self.model.num_timesteps // self.model.n_envs) % self.save_freq == 0:
+            self._pending = True  # SB3 has not stored this step yet: save when it has
+        return True
+
+    def _on_rollout_start(self) -> None:
+        if self._pending:
+            self.save()
+
+    def _on_training_end(self) -> None:
+        if self._pending:
+            self.save()
+
+    def save(self) -> pathlib.Path:
+        """Write a checkpoint now (the callback calls it at consistent points only)."""
+        self._pending = False
+        path = pathlib.Path(self._checkpoint_path(extension="zip"))
+        buffer_path = None
+        if self.save_replay_buffer and getattr(self.model, "replay_buffer", None) is not None:
+            buffer_path = pathlib.Path(self._checkpoint_path("replay_buffer_", extension="pkl"))
+        save_checkpoint(self.model, path, buffer_path)
+        if self.save_vecnormalize and self.model.get_vec_normalize_env() is not None:
+            self.model.get_vec_normalize_env().save(self._checkpoint_path("vecnormalize_", extension="pkl"))
+        if buffer_path is not None:
+            self._saved_buffers.append(buffer_path)
+            while self.keep_replay_buffers is not None and len(self._saved_buffers) > self.keep_replay_buffers:
+                self._saved_buffers.pop(0).unlink(missing_ok=True)
+        if self.verbose >= 2:
+            print(f"Saving a resumable checkpoint to {path}")
+        return path
