@@ -1,0 +1,189 @@
+"""A killed run resumes with nothing lost (sb3_maddpg.common.checkpoints)."""
+
+import hashlib
+import os
+import pathlib
+import random
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+import zipfile
+
+import numpy as np
+import pytest
+import torch as th
+from conftest import SPEAKER_LISTENER, SPREAD
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import VecNormalize
+
+from sb3_maddpg import IDDPG, MADDPG
+from sb3_maddpg.common import checkpoints
+from sb3_maddpg.common.checkpoints import ResumableCheckpointCallback, latest_checkpoint, learn_to, resume
+from sb3_maddpg.common.persistence import remove_stale_temporaries
+
+TINY = dict(learning_starts=30, batch_size=16, buffer_size=1000, seed=3, policy_kwargs=dict(net_arch=[16]))
+
+
+def digest(model) -> str:
+    """A hash of every parameter and optimizer state: equal only when bit-identical."""
+    h = hashlib.sha256()
+    for _, value in sorted(model.policy.state_dict().items()):
+        h.update(value.cpu().numpy().tobytes())
+    for optimizer in model._optimizers():
+        for state in optimizer.state_dict()["state"].values():
+            for value in state.values():
+                h.update(th.as_tensor(value).cpu().numpy().tobytes())
+    return h.hexdigest()
+
+
+def fingerprint(model) -> tuple:
+    return model.num_timesteps, model._n_updates, digest(model)
+
+
+CASES = {
+    # name: (algorithm, env id, env kwargs, n_envs, save_freq, VecNormalize)
+    "mid_episode": (MADDPG, SPREAD, {}, 1, 37, False),
+    "discrete_two_envs": (MADDPG, SPEAKER_LISTENER, {"continuous_actions": False}, 2, 23, False),
+    "vec_normalize_iddpg": (IDDPG, SPREAD, {}, 1, 25, True),
+}
+
+
+def make_env(env_id, env_kwargs, n_envs, normalize):
+    venv = make_vec_env(env_id, n_envs=n_envs, env_kwargs=env_kwargs)
+    return VecNormalize(venv) if normalize else venv
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_resuming_from_any_checkpoint_is_bit_identical(case, tmp_path):
+    algo, env_id, env_kwargs, n_envs, save_freq, normalize = CASES[case]
+    total = 100
+
+    def run(folder, model=None):
+        model = model or algo("MlpPolicy", make_env(env_id, env_kwargs, n_envs, normalize), **TINY)
+        callback = ResumableCheckpointCallback(save_freq, str(tmp_path / folder), keep_replay_buffers=None)
+        return learn_to(model, total, callback=callback)
+
+    uninterrupted = fingerprint(run("full"))
+    saved = sorted((tmp_path / "full").glob("rl_model_*_steps.zip"), key=lambda p: int(p.name.split("_")[2]))
+    assert len(saved) == total // (save_freq * n_envs)
+    for path in saved[:2]:
+        model = resume(path, make_env(env_id, env_kwargs, n_envs, normalize))
+        assert model.num_timesteps == int(path.name.split("_")[2])  # counted on, not from 0
+        assert fingerprint(run(f"resumed_{path.stem}", model)) == uninterrupted, path.name
+
+
+CHILD = textwrap.dedent(
+    """
+    import sys
+    import torch as th
+    from stable_baselines3.common.env_util import make_vec_env
+    from sb3_maddpg import MADDPG
+    from sb3_maddpg.common.checkpoints import ResumableCheckpointCallback, learn_to, resume
+    th.set_num_threads(1)
+    folder, total, save_freq, kwargs = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), eval(sys.argv[4])
+    env = make_vec_env("sb3_maddpg/SimpleSpread-v0")
+    model = resume(folder, env) if "--resume" in sys.argv else MADDPG("MlpPolicy", env, **kwargs)
+    learn_to(model, total, callback=ResumableCheckpointCallback(save_freq, folder))
+    model.save(folder + "/final.zip")
+    """
+)
+
+
+def run_child(folder, total, save_freq, *extra):
+    return subprocess.Popen(
+        [sys.executable, "-c", CHILD, str(folder), str(total), str(save_freq), repr(TINY), *extra],
+        env={**os.environ, "PYTHONHASHSEED": "0"},
+    )
+
+
+def test_a_run_killed_at_a_random_moment_resumes_to_the_same_result(tmp_path):
+    """SIGKILL at a random moment (mid-save included), then resume: same steps, updates and bits."""
+    total, save_freq = 200, 20  # checkpoints mid-episode too (MPE episodes are 25 steps)
+    kill_after = random.randint(1, total // save_freq - 2)  # checkpoints written before the kill, at least
+    child = run_child(tmp_path, total, save_freq)
+    deadline = time.monotonic() + 120
+    while len(list(tmp_path.glob("rl_model_*_steps.zip"))) < kill_after and child.poll() is None:
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    time.sleep(random.uniform(0.0, 0.05))
+    killed = child.poll() is None
+    child.send_signal(signal.SIGKILL)
+    child.wait()
+    assert killed, "the run ended before it could be killed: raise total"
+    assert not (tmp_path / "final.zip").exists()
+    resumed = run_child(tmp_path, total, save_freq, "--resume")
+    assert resumed.wait(timeout=300) == 0
+    assert not list(tmp_path.glob(".*.tmp"))  # whatever the kill left was removed
+    model = MADDPG("MlpPolicy", make_vec_env(SPREAD), **TINY)
+    learn_to(model, total, callback=ResumableCheckpointCallback(save_freq, str(tmp_path / "uninterrupted")))
+    assert fingerprint(MADDPG.load(tmp_path / "final.zip")) == fingerprint(model)
+
+
+class KilledMidSave(ResumableCheckpointCallback):
+    """Dies (SIGKILL, no clean-up) after writing the second checkpoint's replay buffer temporary."""
+
+    def save(self):
+        if self.num_timesteps == 2 * self.save_freq:
+            original = np.savez
+
+            def savez_then_die(file, *args, **kwargs):
+                original(file, *args, **kwargs)
+                os.kill(os.getpid(), signal.SIGKILL)
+
+            np.savez = savez_then_die
+        return super().save()
+
+
+def test_a_write_killed_midway_leaves_the_last_checkpoint_and_its_temporary_is_removed(tmp_path):
+    script = CHILD.replace("ResumableCheckpointCallback(save_freq", "KilledMidSave(save_freq").replace(
+        "import sys\n", "import sys\nfrom test_resume import KilledMidSave\n"
+    )
+    tests = pathlib.Path(__file__).parent
+    child = subprocess.run(
+        [sys.executable, "-c", script, str(tmp_path), "150", "25", repr(TINY)],
+        env={**os.environ, "PYTHONPATH": f"{tests}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"},
+    )
+    assert child.returncode == -signal.SIGKILL
+    (stale,) = tmp_path.glob(".*.tmp")  # the buffer's temporary, never renamed into place
+    assert latest_checkpoint(tmp_path).name == "rl_model_25_steps.zip"
+    model = resume(tmp_path, make_vec_env(SPREAD))
+    assert not stale.exists() and model.num_timesteps == 25
+    learn_to(model, 150)
+    reference = learn_to(MADDPG("MlpPolicy", make_vec_env(SPREAD), **TINY), 150)
+    assert fingerprint(model) == fingerprint(reference)
+
+
+def test_stale_temporaries_go_at_the_next_save_and_live_ones_stay(tmp_path):
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    stale = tmp_path / f".rl_model_25_steps.zip.{dead.pid}.tmp"
+    live = tmp_path / f".rl_model_25_steps.zip.{os.getppid()}.tmp"
+    stale.write_bytes(b"x" * 100)
+    live.write_bytes(b"x")
+    MADDPG("MlpPolicy", SPREAD, **TINY).save(tmp_path / "rl_model_25_steps.zip")
+    assert not stale.exists() and live.exists()
+    assert remove_stale_temporaries(tmp_path) == []
+
+
+def test_checkpoints_hold_everything_and_plain_model_files_are_refused(tmp_path):
+    model = MADDPG("MlpPolicy", make_vec_env(SPREAD), **TINY)
+    callback = ResumableCheckpointCallback(25, str(tmp_path), keep_replay_buffers=1)
+    learn_to(model, 100, callback=callback)
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == [*(f"rl_model_{n}_steps.zip" for n in (100, 25, 50, 75)), "rl_model_replay_buffer_100_steps.pkl"]
+    with zipfile.ZipFile(tmp_path / "rl_model_100_steps.zip") as zf:
+        assert {"policy.pth", "actor.optimizer.pth", "critic.optimizer.pth", checkpoints.RESUME_MEMBER} <= set(
+            zf.namelist()
+        )
+    assert latest_checkpoint(tmp_path).name == "rl_model_100_steps.zip"  # the others lost their buffers
+    with pytest.raises(FileNotFoundError, match="replay buffer of .* is gone"):
+        resume(tmp_path / "rl_model_50_steps.zip", make_vec_env(SPREAD))
+    model.save(tmp_path / "plain_7_steps.zip")
+    with pytest.raises(ValueError, match="not a resumable checkpoint"):
+        resume(tmp_path / "plain_7_steps.zip", make_vec_env(SPREAD))
+    with pytest.raises(FileNotFoundError, match="No resumable checkpoint"):
+        resume(tmp_path / "empty_folder_that_is_made", make_vec_env(SPREAD)) if (
+            tmp_path / "empty_folder_that_is_made"
+        ).mkdir() is None else None
