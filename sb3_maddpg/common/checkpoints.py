@@ -277,13 +277,15 @@ def read_resume_state(path: str | pathlib.Path) -> dict[str, Any]:
     return state
 
 
-def latest_checkpoint(folder: str | pathlib.Path) -> pathlib.Path:
+def latest_checkpoint(folder: str | pathlib.Path, pattern: str = "**/*_steps.zip") -> pathlib.Path:
     """The newest complete resumable checkpoint in ``folder`` or its sub-folders (by write time, then steps).
 
+    :param folder: where to look
+    :param pattern: the checkpoints' glob pattern, relative to ``folder``
     :raises FileNotFoundError: when there is none
     """
     candidates = []
-    for path in pathlib.Path(folder).rglob("*_steps.zip"):
+    for path in pathlib.Path(folder).glob(pattern):
         try:
             state = read_resume_state(path)
         except (ValueError, zipfile.BadZipFile, OSError, KeyError):

@@ -14,6 +14,15 @@ the arguments as listed below, and runs rl-zoo3's own function unchanged; every 
 works. The adjustments, all overridable by passing the option yourself:
 
 - ``train``, ``enjoy``, ``record_video``: ``--algo maddpg`` when no ``--algo`` is given;
+- ``train``: ``--resume [CHECKPOINT]`` continues a killed run from its latest resumable checkpoint
+  (the newest under ``-f``'s ``<algo>/<env>_*`` folders, or the one given) to the same total
+  budget ``-n``, with its replay buffer and RNG states (:mod:`sb3_maddpg.common.checkpoints`;
+  ``--save-freq N`` writes such checkpoints); ``-i model.zip`` loads only the replay buffer saved
+  with that model and counts steps on from it;
+- ``train``, ``enjoy``, ``record_video``: ``--allow-pickle`` lets models and replay buffers
+  whose entries have no plain form (a custom callable, or files saved before sb3-maddpg wrote
+  plain forms) be unpickled, which runs code from the file: only for files you trust (the same
+  as ``SB3_MADDPG_ALLOW_PICKLE=1``; see :mod:`sb3_maddpg.common.safe_serialization`);
 - ``train``: ``--conf-file`` = the packaged ``hyperparams/<algo>.yml`` and ``--gym-packages
   sb3_maddpg``; the extra option ``--preset NAME`` merges the YAML's ``NAME`` entry (``paper``:
   the MADDPG paper's settings) into ``-params`` (your own ``-params`` win); with a database
@@ -37,6 +46,7 @@ to ``train``/``enjoy``) to change it.
 
 from __future__ import annotations
 
+import functools
 import os
 import pathlib
 import runpy
@@ -55,7 +65,8 @@ USAGE = f"""usage: sb3-maddpg {{{",".join(COMMANDS)}}} [options]
 
 rl-zoo3's commands with MADDPG and IDDPG registered and the sb3-maddpg hyperparameters found.
 `sb3-maddpg <command> --help` lists the options of each (they are rl-zoo3's).
-Extra options: train --preset NAME; plot_train, all_plots, plot_from_file --save-figure PATH.
+Extra options: train --preset NAME, --resume [CHECKPOINT]; train, enjoy, record_video --allow-pickle;
+plot_train, all_plots, plot_from_file --save-figure PATH.
 """
 
 
@@ -92,6 +103,26 @@ def _pop_option(argv: list[str], flag: str) -> str | None:
             del argv[i]
             return token.split("=", 1)[1]
     return None
+
+
+def _pop_flag(argv: list[str], flag: str) -> bool:
+    """Remove a value-less option of our own from ``argv``; whether it was there."""
+    present = flag in argv
+    argv[:] = [token for token in argv if token != flag]
+    return present
+
+
+def _pop_optional_value(argv: list[str], flag: str) -> tuple[bool, str | None]:
+    """Remove an option whose value may be left out (``--resume`` or ``--resume PATH``)."""
+    for i, token in enumerate(argv):
+        if token.startswith(f"{flag}="):
+            del argv[i]
+            return True, token.split("=", 1)[1]
+        if token == flag:
+            value = argv[i + 1] if i + 1 < len(argv) and not argv[i + 1].startswith("-") else None
+            del argv[i : i + (2 if value is not None else 1)]
+            return True, value
+    return False, None
 
 
 def _map_option_values(argv: list[str], flags: Sequence[str], transform: Callable[[str], str]) -> list[str]:
@@ -186,6 +217,37 @@ def _algo_of(argv: Sequence[str]) -> str:
     return _option_value(argv, "--algo") or DEFAULT_ALGO
 
 
+def find_resume_checkpoint(argv: Sequence[str], given: str | None) -> pathlib.Path:
+    """The checkpoint ``--resume`` continues from: ``given``, or the newest resumable one of the
+    ``-f`` folder's ``<algo>/<env>_*`` runs."""
+    from sb3_maddpg.common.checkpoints import latest_checkpoint
+
+    if given is not None:
+        path = pathlib.Path(given)
+        return latest_checkpoint(path) if path.is_dir() else path
+    env_id = _option_value(argv, "--env")
+    if env_id is None:
+        raise SystemExit("sb3-maddpg: --resume needs --env (to find the run) or a checkpoint: --resume PATH.")
+    folder = pathlib.Path(_option_value(argv, "-f", "--log-folder") or DEFAULT_LOG_FOLDER) / _algo_of(argv)
+    try:
+        return latest_checkpoint(folder, f"{dashed_env_name(env_id)}_*/*_steps.zip")
+    except FileNotFoundError as error:
+        raise SystemExit(f"sb3-maddpg: --resume: {error}") from None
+
+
+def _prepare_resume(argv: list[str]) -> pathlib.Path | None:
+    """Take ``--resume [PATH]`` out of ``argv``; name its checkpoint with ``-i`` for rl-zoo3's
+    continue-training path, and return it (``None`` without ``--resume``)."""
+    resuming, given = _pop_optional_value(argv, "--resume")
+    if not resuming:
+        return None
+    if _has_option(argv, "-i", "--trained-agent"):
+        raise SystemExit("sb3-maddpg: give either --resume or -i, not both.")
+    checkpoint = find_resume_checkpoint(argv, given)
+    argv += ["-i", str(checkpoint)]
+    return checkpoint
+
+
 def _prepare_train(argv: list[str]) -> list[str]:
     from sb3_maddpg.zoo.registration import ZOO_ALGOS, hyperparams_file
 
@@ -268,8 +330,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     _set_threads()
     register(playback=command in ("enjoy", "record_video"))
 
-    save_figure = None
+    save_figure = checkpoint = None
+    allow_pickle = command in ("train", "enjoy", "record_video") and _pop_flag(args, "--allow-pickle")
     if command == "train":
+        checkpoint = _prepare_resume(args)
         args = _prepare_train(args)
     elif command in ("enjoy", "record_video"):
         args = _prepare_playback(args, command)
@@ -278,13 +342,15 @@ def main(argv: Sequence[str] | None = None) -> None:
         if command in ("plot_train", "all_plots"):
             args = _map_option_values(args, ("-e", "--env"), dashed_env_name)
 
-    saved_argv = sys.argv
+    from sb3_maddpg.common.safe_serialization import ALLOW_PICKLE_ENV_VAR
+
+    saved_argv, saved_opt_in = sys.argv, os.environ.get(ALLOW_PICKLE_ENV_VAR)
     sys.argv = [f"sb3-maddpg {command}", *args]
+    if allow_pickle:  # rl-zoo3 calls load() itself: the opt-in goes through the environment
+        os.environ[ALLOW_PICKLE_ENV_VAR] = "1"
     try:
         if command == "train":
-            from rl_zoo3.train import train
-
-            train()
+            _train(checkpoint)
         elif command == "enjoy":
             from rl_zoo3.enjoy import enjoy
 
@@ -298,3 +364,22 @@ def main(argv: Sequence[str] | None = None) -> None:
             _run_plot(getattr(plots, command), save_figure)  # type: ignore[arg-type]
     finally:
         sys.argv = saved_argv
+        if allow_pickle:
+            if saved_opt_in is None:
+                os.environ.pop(ALLOW_PICKLE_ENV_VAR, None)
+            else:
+                os.environ[ALLOW_PICKLE_ENV_VAR] = saved_opt_in
+
+
+def _train(checkpoint: pathlib.Path | None) -> None:
+    """rl-zoo3's ``train`` with :class:`sb3_maddpg.zoo.experiment.ExperimentManager` in place of its own."""
+    import rl_zoo3.train
+
+    from sb3_maddpg.zoo.experiment import ExperimentManager
+
+    original = rl_zoo3.train.ExperimentManager
+    rl_zoo3.train.ExperimentManager = functools.partial(ExperimentManager, resume_from=checkpoint)
+    try:
+        rl_zoo3.train.train()
+    finally:
+        rl_zoo3.train.ExperimentManager = original
