@@ -43,10 +43,11 @@ def fingerprint(model) -> tuple:
 
 
 CASES = {
-    # name: (algorithm, env id, env kwargs, n_envs, save_freq, VecNormalize)
-    "mid_episode": (MADDPG, SPREAD, {}, 1, 37, False),
-    "discrete_two_envs": (MADDPG, SPEAKER_LISTENER, {"continuous_actions": False}, 2, 23, False),
-    "vec_normalize_iddpg": (IDDPG, SPREAD, {}, 1, 25, True),
+    # name: (algorithm, env id, env kwargs, n_envs, save_freq, VecNormalize, algorithm kwargs)
+    "mid_episode": (MADDPG, SPREAD, {}, 1, 37, False, {}),
+    "discrete_two_envs": (MADDPG, SPEAKER_LISTENER, {"continuous_actions": False}, 2, 23, False, {}),
+    "vec_normalize_iddpg": (IDDPG, SPREAD, {}, 1, 25, True, {}),
+    "ensembles": (MADDPG, SPREAD, {}, 1, 30, False, {"n_sub_policies": 2}),
 }
 
 
@@ -57,11 +58,11 @@ def make_env(env_id, env_kwargs, n_envs, normalize):
 
 @pytest.mark.parametrize("case", CASES)
 def test_resuming_from_any_checkpoint_is_bit_identical(case, tmp_path):
-    algo, env_id, env_kwargs, n_envs, save_freq, normalize = CASES[case]
+    algo, env_id, env_kwargs, n_envs, save_freq, normalize, options = CASES[case]
     total = 100
 
     def run(folder, model=None):
-        model = model or algo("MlpPolicy", make_env(env_id, env_kwargs, n_envs, normalize), **TINY)
+        model = model or algo("MlpPolicy", make_env(env_id, env_kwargs, n_envs, normalize), **TINY, **options)
         callback = ResumableCheckpointCallback(save_freq, str(tmp_path / folder), keep_replay_buffers=None)
         return learn_to(model, total, callback=callback)
 
