@@ -48,6 +48,7 @@ CASES = {
     "discrete_two_envs": (MADDPG, SPEAKER_LISTENER, {"continuous_actions": False}, 2, 23, False, {}),
     "vec_normalize_iddpg": (IDDPG, SPREAD, {}, 1, 25, True, {}),
     "ensembles": (MADDPG, SPREAD, {}, 1, 30, False, {"n_sub_policies": 2}),
+    "ou_noise": (MADDPG, SPREAD, {}, 1, 30, False, {"noise_type": "ornstein-uhlenbeck"}),
 }
 
 

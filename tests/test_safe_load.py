@@ -2,6 +2,7 @@
 
 import base64
 import collections
+import functools
 import json
 import pathlib
 import pickle
@@ -123,6 +124,8 @@ def test_a_crafted_plain_form_cannot_name_an_arbitrary_class():
             from_plain({"__plain__": "class", "class": name})
     with pytest.raises(ValueError, match="not a plain value class"):  # allowlisted, but no state restore
         from_plain({"__plain__": "object", "class": "torch.nn.modules.activation:ReLU", "state": None})
+    with pytest.raises(ValueError, match="where a tuple class belongs"):
+        from_plain({"__plain__": "namedtuple", "class": "torch.optim.adam:Adam", "items": []})
 
 
 # -- what has a plain form -------------------------------------------------------------------------------
@@ -162,6 +165,7 @@ def test_plain_values_round_trip():
         "exponential": ExponentialSchedule(1.0, 0.5),
         "noise": OrnsteinUhlenbeckActionNoise(np.zeros(3), 0.2 * np.ones(3)),
         "nested": {"net_arch": dict(pi=[8], qf=[16]), "activation_fn": nn.Tanh, "optimizer_class": th.optim.Adam},
+        "factory": functools.partial(nn.LeakyReLU, 0.2),
         "deque": collections.deque([{"r": 1.5, "l": 25}], maxlen=10),
         "arrays": (np.arange(6, dtype=np.int16).reshape(2, 3), np.float32(0.25), th.ones(2)),
     }
@@ -169,6 +173,7 @@ def test_plain_values_round_trip():
     assert rebuilt["zoo_schedule"](0.5) == 0.005 and rebuilt["exponential"](0.0) == 0.5
     assert np.array_equal(rebuilt["noise"].noise_prev, values["noise"].noise_prev)
     assert rebuilt["nested"] == values["nested"] and rebuilt["deque"] == values["deque"]
+    assert rebuilt["factory"]().negative_slope == 0.2
     assert rebuilt["deque"].maxlen == 10
     array, scalar, tensor = rebuilt["arrays"]
     assert array.dtype == np.int16 and np.array_equal(array, values["arrays"][0])

@@ -24,11 +24,13 @@ depends only on the action and the env's own NumPy generators, as all of this pa
 
 from __future__ import annotations
 
+import copy
 import json
 import pathlib
 import random
 import re
 import warnings
+import weakref
 import zipfile
 from typing import Any
 
@@ -36,7 +38,8 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import CheckpointCallback
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.type_aliases import MaybeCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecNormalize
@@ -46,6 +49,8 @@ from sb3_maddpg.common.safe_serialization import MANIFEST_MEMBER, from_plain, to
 
 #: The zip member of a checkpoint that holds its resume state.
 RESUME_MEMBER = "sb3_maddpg_resume.json"
+#: Resumed models' action noise as saved (SB3's learn() resets the model's own).
+_RESUMED_NOISE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _STEPS = re.compile(r"_(\d+)_steps\.zip$")
 
 
@@ -312,8 +317,10 @@ def resume(
 ) -> BaseAlgorithm:
     """Load a checkpoint (or the latest one in a folder) onto a fresh env, as it was when saved.
 
-    Then train with :func:`learn_to` (or ``model.learn(n, reset_num_timesteps=False)``): the step
-    count goes on from the checkpoint, and ``learning_starts`` is not repeated.
+    Then train with :func:`learn_to`: the step count goes on from the checkpoint, and
+    ``learning_starts`` is not repeated. (``model.learn(n, reset_num_timesteps=False)`` does the
+    same, except that SB3's ``learn`` resets the action noise, which changes the run when the
+    noise has a state: Ornstein-Uhlenbeck.)
 
     :param path: a checkpoint written by :class:`ResumableCheckpointCallback`, or a folder of them
     :param env: the training env, made as for the interrupted run (same VecEnv kind and count)
@@ -350,7 +357,24 @@ def resume(
         _set_vec_normalize_state(vec_normalize, state["vec_normalize"])
     _replay_envs(model, state["env_episodes"])
     _restore_random_states(model, state)  # last: loading and replaying may draw from the global generators
+    if model.action_noise is not None:  # SB3's learn() resets it: learn_to puts the saved state back
+        _RESUMED_NOISE[model] = copy.deepcopy(model.action_noise)
     return model
+
+
+class _RestoreActionNoise(BaseCallback):
+    """Puts a resumed model's action noise back after ``learn()`` reset it (an Ornstein-Uhlenbeck
+    noise carries its last value from step to step)."""
+
+    def __init__(self, noise: ActionNoise) -> None:
+        super().__init__()
+        self.noise = noise
+
+    def _on_training_start(self) -> None:
+        self.model.action_noise = self.noise
+
+    def _on_step(self) -> bool:
+        return True
 
 
 def learn_to(model: BaseAlgorithm, total_timesteps: int, callback: MaybeCallback = None, **kwargs: Any):
@@ -364,6 +388,10 @@ def learn_to(model: BaseAlgorithm, total_timesteps: int, callback: MaybeCallback
     remaining = total_timesteps - model.num_timesteps
     if remaining <= 0:
         return model
+    noise = _RESUMED_NOISE.pop(model, None)
+    if noise is not None:
+        callbacks = callback if isinstance(callback, list) else [] if callback is None else [callback]
+        callback = [_RestoreActionNoise(noise), *callbacks]
     return model.learn(remaining, callback=callback, reset_num_timesteps=model.num_timesteps == 0, **kwargs)
 
 

@@ -19,6 +19,7 @@ import base64
 import collections
 import dataclasses
 import enum
+import functools
 import importlib
 import os
 from collections.abc import Iterable, Mapping
@@ -210,6 +211,13 @@ def to_plain(value: Any) -> Any:
         return {PLAIN: "dataclass", "class": class_name(type(value)), "fields": fields}
     if isinstance(value, th.nn.Module):
         return _module(value)
+    if isinstance(value, functools.partial) and isinstance(value.func, type):  # activation_fn=partial(nn.ELU, 0.5)
+        return {
+            PLAIN: "partial",
+            "func": to_plain(value.func),
+            "args": to_plain(value.args),
+            "keywords": to_plain(value.keywords),
+        }
     if not _SAFE_CLASSES:
         _register_defaults()
     if type(value) in _STATE_CLASSES:
@@ -224,6 +232,13 @@ def _from_array(item: Mapping[str, Any]) -> np.ndarray:
         raise ValueError("an object array in a plain form")
     raw = base64.b64decode(item["data"])
     return np.frombuffer(raw, dtype=dtype).reshape(item["shape"]).copy()
+
+
+def _class_of_kind(name: str, base: type) -> type:
+    cls = resolve_class(name)
+    if not issubclass(cls, base):
+        raise ValueError(f"The file names {name!r} where a {base.__name__} class belongs.")
+    return cls
 
 
 def _state_class(name: str) -> type:
@@ -267,11 +282,17 @@ def from_plain(item: Any) -> Any:
     if kind == "TupleSpace":
         return spaces.Tuple([from_plain(sub) for sub in item["spaces"]])
     if kind == "enum":
-        return resolve_class(item["class"])(from_plain(item["value"]))
+        return _class_of_kind(item["class"], enum.Enum)(from_plain(item["value"]))
     if kind == "class":
         return resolve_class(item["class"])
     if kind == "namedtuple":
-        return resolve_class(item["class"])(*[from_plain(v) for v in item["items"]])
+        return _class_of_kind(item["class"], tuple)(*[from_plain(v) for v in item["items"]])
+    if kind == "partial":
+        return functools.partial(
+            _class_of_kind(item["func"]["class"], th.nn.Module),
+            *from_plain(item["args"]),
+            **from_plain(item["keywords"]),
+        )
     if kind == "deque":
         return collections.deque([from_plain(v) for v in item["items"]], maxlen=item["maxlen"])
     if kind in ("list", "tuple"):

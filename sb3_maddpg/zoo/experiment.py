@@ -23,7 +23,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_maddpg.common.checkpoints import ResumableCheckpointCallback, resume
+from sb3_maddpg.common.checkpoints import ResumableCheckpointCallback, learn_to, resume
 
 
 def own_replay_buffer(model_path: str | pathlib.Path) -> pathlib.Path:
@@ -85,14 +85,14 @@ class ExperimentManager(exp_manager.ExperimentManager):
             super().learn(model)
             return
         # rl-zoo3 would call learn(n_timesteps) and count from 0 again, repeating learning_starts.
-        steps = self.n_timesteps - model.num_timesteps if self.resume_from is not None else self.n_timesteps
-        kwargs: dict[str, Any] = {"reset_num_timesteps": False}
+        kwargs: dict[str, Any] = {"callback": self.callbacks or None}
         if self.log_interval != -1:
             kwargs["log_interval"] = self.log_interval if self.log_interval > -1 else None
-        if self.callbacks:
-            kwargs["callback"] = self.callbacks
         try:
-            model.learn(max(steps, 0), **kwargs)
+            if self.resume_from is not None:  # to the same total budget
+                learn_to(model, self.n_timesteps, **kwargs)
+            else:  # -i: n_timesteps more
+                model.learn(self.n_timesteps, reset_num_timesteps=False, **kwargs)
         except KeyboardInterrupt:  # as rl-zoo3: save the model when interrupted
             pass
         finally:
