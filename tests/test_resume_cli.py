@@ -73,6 +73,13 @@ def test_allow_pickle_opts_in_for_a_legacy_model(tmp_path):
     assert final_model(tmp_path / "logs", 2).num_timesteps == 52  # the legacy model's 40, and 12 more
 
 
+def test_resume_takes_a_given_checkpoint(tmp_path):
+    train(tmp_path / "logs", "-n", 60, "--save-freq", 28, "-params", *TINY)
+    run = tmp_path / "logs" / "maddpg" / f"{DASHED}_1"
+    train(tmp_path / "logs", "-n", 60, "--resume", run / "rl_model_28_steps.zip", "-params", *TINY)
+    assert final_model(tmp_path / "logs", 2).num_timesteps == 60 and not list(run.glob(".*.tmp"))
+
+
 def test_resume_without_a_checkpoint_says_how_to_make_one(tmp_path):
     with pytest.raises(SystemExit, match="No resumable checkpoint.*--save-freq"):
         train(tmp_path / "logs", "-n", 10, "--resume")

@@ -3,6 +3,7 @@
 import base64
 import collections
 import functools
+import io
 import json
 import pathlib
 import pickle
@@ -292,3 +293,14 @@ def test_a_replay_buffer_that_does_not_fit_is_refused(saved, tmp_path):
     with pytest.raises(ValueError, match="saved at step 30, but this model is at step 35"):
         other_step.load_replay_buffer(tmp_path / "buffer")
     other_step.load_replay_buffer(tmp_path / "buffer", check_timesteps=False)
+
+
+def test_file_objects_save_and_load(saved, tmp_path):
+    model, path = saved
+    with open(path, "rb") as file:
+        loaded = MADDPG.load(file)
+    assert loaded.num_timesteps == model.num_timesteps
+    memory = io.BytesIO()
+    model.save(memory)
+    memory.seek(0)
+    assert MADDPG.load(memory).agent_spec == model.agent_spec
