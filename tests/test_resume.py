@@ -189,3 +189,13 @@ def test_checkpoints_hold_everything_and_plain_model_files_are_refused(tmp_path)
         resume(tmp_path / "empty_folder_that_is_made", make_vec_env(SPREAD)) if (
             tmp_path / "empty_folder_that_is_made"
         ).mkdir() is None else None
+
+
+def test_an_env_that_cannot_be_replayed_warns_and_goes_on_from_its_state(tmp_path):
+    model = MADDPG("MlpPolicy", make_vec_env(SPREAD), **{**TINY, "seed": None})  # unseeded first episode
+    learn_to(model, 20, callback=ResumableCheckpointCallback(10, str(tmp_path)))
+    with pytest.warns(UserWarning, match="not bit-identical"):
+        resumed = resume(tmp_path / "rl_model_10_steps.zip", make_vec_env(SPREAD))
+    assert resumed.num_timesteps == 10 and resumed.replay_buffer.size() == 10
+    learn_to(resumed, 30)
+    assert resumed.num_timesteps == 30

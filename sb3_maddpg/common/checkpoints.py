@@ -104,10 +104,17 @@ class EpisodeRecorder(gym.Wrapper):
     :class:`ResumableCheckpointCallback` and :func:`resume` add it to the envs of a
     ``DummyVecEnv`` themselves; with a ``SubprocVecEnv`` pass ``wrapper_class=EpisodeRecorder``
     to ``make_vec_env`` (else a resumed env starts a new episode, and the run is not exact).
+
+    :param env: the env
+    :param seed: the seed of the reset that began the current episode (when the recorder is added
+        after it)
+    :param max_actions: stop recording an episode longer than this (an env without a time limit):
+        it is then not replayed, and a run resumed in it is not exact
     """
 
-    def __init__(self, env: gym.Env, seed: int | None = None) -> None:
+    def __init__(self, env: gym.Env, seed: int | None = None, max_actions: int = 100_000) -> None:
         super().__init__(env)
+        self.max_actions = max_actions
         self.record: dict[str, Any] = {"seed": seed, "generators": None, "actions": []}
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -116,23 +123,28 @@ class EpisodeRecorder(gym.Wrapper):
         return self.env.reset(seed=seed, options=options)
 
     def step(self, action: Any):
-        self.record["actions"].append(np.array(action, copy=True))
+        actions = self.record["actions"]
+        if actions is not None:
+            actions.append(np.array(action, copy=True))
+            if len(actions) > self.max_actions:
+                self.record["actions"] = None
         return self.env.step(action)
 
     def episode_record(self) -> dict[str, Any]:
         """The record in plain data (see :mod:`~sb3_maddpg.common.safe_serialization`)."""
         return to_plain(self.record)
 
-    def replay_episode(self, record: dict[str, Any]) -> np.ndarray | None:
+    def replay_episode(self, record: dict[str, Any]) -> tuple[np.ndarray, bool]:
         """Rebuild the recorded episode's state: reset as recorded, then take its actions.
 
         :param record: an :meth:`episode_record`
-        :return: the observation reached, or ``None`` when the record cannot be replayed (the
-            episode began before the recorder was added, unseeded): the env is then just reset
+        :return: the observation reached, and whether it was replayed: a record that cannot be
+            (an unseeded episode that began before the recorder was added, or one too long to
+            record) gives a fresh episode instead
         """
         record = from_plain(record)
-        if record["seed"] is None and record["generators"] is None:
-            return None
+        if (record["seed"] is None and record["generators"] is None) or record["actions"] is None:
+            return self.reset()[0], False
         self.env.reset(seed=0 if record["seed"] is None else record["seed"])  # creates the generators
         generators = _generators(self.env)
         for path, state in (record["generators"] or {}).items():
@@ -141,7 +153,7 @@ class EpisodeRecorder(gym.Wrapper):
         obs, _ = self.reset(seed=record["seed"], options=record.get("options"))
         for action in record["actions"]:
             obs, *_ = self.step(action)
-        return obs
+        return obs, True
 
 
 def _base_vec_env(env: VecEnv) -> VecEnv:
@@ -233,16 +245,20 @@ def _replay_envs(model: BaseAlgorithm, records: list[dict[str, Any]] | None) -> 
         )
         model._last_obs = None  # SB3 resets the env in learn()
         return
-    expected = model._last_original_obs if model.get_vec_normalize_env() is not None else model._last_obs
+    vec_normalize = model.get_vec_normalize_env()
+    expected = model._last_original_obs if vec_normalize is not None else model._last_obs
     for i, record in enumerate(records):
-        (obs,) = venv.env_method("replay_episode", record, indices=[i])
-        if obs is None or not np.array_equal(np.asarray(obs), expected[i]):
+        ((obs, replayed),) = venv.env_method("replay_episode", record, indices=[i])
+        if not (replayed and np.array_equal(obs, expected[i])):
             warnings.warn(
-                f"Env {i} did not replay to the checkpoint's observation (an env whose steps draw from a source "
-                "the recorder does not see, or an unseeded first episode): the resumed run continues from the "
-                "checkpoint's observation but is not bit-identical.",
+                f"Env {i} could not be brought back to its checkpointed state (an unseeded first episode, an "
+                "episode too long to record, or an env drawing random numbers the recorder does not see): "
+                "the resumed run goes on from the env's state, but is not bit-identical.",
                 stacklevel=3,
             )
+            expected[i] = obs  # the model's last observation is what the env shows
+            if vec_normalize is not None:
+                model._last_obs[i] = vec_normalize.normalize_obs(obs)
     venv._reset_seeds()  # load() seeded the VecEnv for a reset that the replay made instead
 
 
