@@ -119,6 +119,21 @@ def test_custom_objects_replace_an_entry_without_the_opt_in(saved, tmp_path):
     assert runs(marker) == 0
 
 
+def test_a_crafted_file_cannot_give_a_class_another_role(saved):
+    _, path = saved
+    with zipfile.ZipFile(path) as zf:
+        members = {info: zf.read(info.filename) for info in zf.infolist()}
+    with zipfile.ZipFile(path, "w") as zf:
+        for info, payload in members.items():
+            if info.filename == safe_serialization.MANIFEST_MEMBER:
+                manifest = json.loads(payload)
+                manifest["plain"]["replay_buffer_class"] = to_plain(nn.ReLU)
+                payload = json.dumps(manifest).encode()
+            zf.writestr(info, payload)
+    with pytest.raises(ValueError, match="not a ReplayBuffer class"):
+        MADDPG.load(path)
+
+
 def test_a_crafted_plain_form_cannot_name_an_arbitrary_class():
     for name in ("os:system", "builtins:eval", "subprocess:Popen", "sb3_maddpg.zoo.__main__:main"):
         with pytest.raises(ValueError, match="not on the allowlist"):

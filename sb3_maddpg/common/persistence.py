@@ -152,6 +152,9 @@ def read_model_data(
     name = "the model file" if isinstance(source, io.BytesIO) else str(source)
     data = decode_entries(raw, manifest.get("plain", {}), custom_objects, pickle_allowed(allow_pickle), name, loader)
     check_algorithm(algorithm, manifest.get("algorithm"), data.get("policy_class"), name)
+    buffer_class = data.get("replay_buffer_class")
+    if buffer_class is not None and not (isinstance(buffer_class, type) and issubclass(buffer_class, ReplayBuffer)):
+        raise ValueError(f"{name}: its replay_buffer_class {buffer_class!r} is not a ReplayBuffer class.")
     return source, data
 
 
