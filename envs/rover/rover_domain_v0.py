@@ -1,9 +1,9 @@
-"""The rover domain (seed 003): rovers that must observe POIs together, as a PettingZoo ParallelEnv.
+"""The rover domain (Agogino and Tumer 2008): rovers that must observe POIs together, as a PettingZoo ParallelEnv.
 
 ``n_rovers`` rovers start near the centre of a ``width x height`` world; ``n_pois`` POIs are
 placed at random away from the centre. Each step every rover moves by its action ``(dx, dy)``
 (each in ``[-1, 1]``, times ``max_step``), clipped to the world. A POI is observed when at least
-``coupling`` rovers are within ``activation_distance`` of it at once (tight coupling). The seed's
+``coupling`` rovers are within ``activation_distance`` of it at once (tight coupling). The rover paper's
 defaults: 30x30, 4 rovers, 10 POIs, coupling 2, activation distance 4, observation radius 20,
 18 sectors (a 40-value observation), 50 steps, the global reward G handed out per step.
 
@@ -21,6 +21,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec
 
+from sb3_maddpg.envs.rendering import RENDER_MODES, human_window
 from sb3_maddpg.envs.rover import rewards, sensors, world
 
 REWARD_TIMINGS = ("step", "final")
@@ -50,18 +51,23 @@ class RoverDomainEnv(ParallelEnv):
         so off-policy learners see a reward every step; ``"final"``: the episode reward on the last step only
     :param poi_values: one value for every POI, or one per POI (all > 0)
     :param rover_spawn: ``"centre"``: rovers start uniformly within ``rover_spawn_radius`` of the centre (the
-        seed's training setting); ``"uniform"``: anywhere in the world (the seed's autoencoder data)
+        paper's training setting); ``"uniform"``: anywhere in the world (the paper's autoencoder data)
     :param rover_spawn_radius: radius of the ``"centre"`` start disk
     :param poi_min_center_distance: POIs are placed uniformly in the world at least this far from the centre
     :param rover_positions: fixed ``(n_rovers, 2)`` start positions instead of random ones
     :param poi_positions: fixed ``(n_pois, 2)`` POI positions instead of random ones
-    :param render_mode: ``None`` or ``"rgb_array"``
+    :param render_mode: ``None``, ``"rgb_array"`` or ``"human"`` (the frames in a window)
     :param render_size: side of the rendered image in pixels
 
     ``reset(options=...)`` also accepts ``"rover_positions"`` and ``"poi_positions"`` for one episode.
     """
 
-    metadata = {"name": "rover_domain_v0", "render_modes": ["rgb_array"], "render_fps": 10, "is_parallelizable": True}
+    metadata = {
+        "name": "rover_domain_v0",
+        "render_modes": ["rgb_array", "human"],
+        "render_fps": 10,
+        "is_parallelizable": True,
+    }
 
     def __init__(
         self,
@@ -96,7 +102,7 @@ class RoverDomainEnv(ParallelEnv):
         _check_choice("reward_timing", reward_timing, REWARD_TIMINGS)
         _check_choice("rover_spawn", rover_spawn, ROVER_SPAWNS)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}.")
+            raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}.")
         for name, value in (("n_rovers", n_rovers), ("n_pois", n_pois), ("n_sectors", n_sectors)):
             if int(value) != value or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}.")
@@ -143,6 +149,7 @@ class RoverDomainEnv(ParallelEnv):
         self.fixed_rover_positions = self._parse_positions(rover_positions, self.n_rovers, "rover_positions")
         self.fixed_poi_positions = self._parse_positions(poi_positions, self.n_pois, "poi_positions")
         self.render_mode, self.render_size = render_mode, int(render_size)
+        self._window = human_window(render_mode, self.metadata["name"], self.metadata["render_fps"])
 
         self.possible_agents = [f"rover_{i}" for i in range(self.n_rovers)]
         self.agents: list[str] = []
@@ -271,6 +278,8 @@ class RoverDomainEnv(ParallelEnv):
         self._scores.reset()
         observations, _ = self._observe()
         infos = {agent: {"metrics": self._metrics()} for agent in self.agents}
+        if self._window is not None:
+            self._window.show_new(self._rgb_frame)
         return observations, infos
 
     def start_positions(
@@ -312,6 +321,8 @@ class RoverDomainEnv(ParallelEnv):
         infos = {agent: {"metrics": dict(metrics)} for agent in agents}
         if truncated:
             self.agents = []
+        if self._window is not None:
+            self._window.show_new(self._rgb_frame)
         return observations, reward_dict, terminations, truncations, infos
 
     def _stack_actions(self, actions: dict[str, Any]) -> np.ndarray:
@@ -355,6 +366,12 @@ class RoverDomainEnv(ParallelEnv):
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             return None
+        if self._window is not None:
+            self._window.show(self._rgb_frame)
+            return None
+        return self._rgb_frame()
+
+    def _rgb_frame(self) -> np.ndarray:
         from sb3_maddpg.envs.rover.rendering import draw_world
 
         return draw_world(
@@ -368,7 +385,8 @@ class RoverDomainEnv(ParallelEnv):
         )
 
     def close(self) -> None:
-        pass
+        if self._window is not None:
+            self._window.close()
 
 
 def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:

@@ -24,6 +24,7 @@ from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_maddpg.common.checkpoints import ResumableCheckpointCallback, learn_to, resume
+from sb3_maddpg.zoo.registration import ZOO_ALGOS
 
 
 def own_replay_buffer(model_path: str | pathlib.Path) -> pathlib.Path:
@@ -50,6 +51,8 @@ class ExperimentManager(exp_manager.ExperimentManager):
 
     def create_callbacks(self) -> None:
         super().create_callbacks()
+        if self.algo not in ZOO_ALGOS:
+            return
         self.callbacks = [
             ResumableCheckpointCallback(cb.save_freq, cb.save_path, cb.name_prefix, verbose=cb.verbose)
             if type(cb) is CheckpointCallback
@@ -60,6 +63,8 @@ class ExperimentManager(exp_manager.ExperimentManager):
     def _load_pretrained_agent(self, hyperparams: dict[str, Any], env: VecEnv) -> BaseAlgorithm:
         algorithm = ALGOS[self.algo]
         if self.resume_from is not None:
+            if self.algo not in ZOO_ALGOS:
+                raise ValueError(f"--resume needs --algo {' or '.join(ZOO_ALGOS)}, not {self.algo!r}.")
             print(f"Resuming from {self.resume_from}")
             logging = dict(tensorboard_log=self.tensorboard_log, verbose=self.verbose)
             return resume(self.resume_from, env, algorithm, self.device, **logging)

@@ -8,8 +8,9 @@
 # Exploration: `exploration_noise` (the std of Gaussian noise on continuous actions, in the
 # [-1, 1] scale) or, for discrete actions, the Gumbel-softmax sampling (`gumbel_estimator`,
 # `gumbel_temperature`, a number or a schedule string such as "lin_1.0_0.5").
-# Do NOT use rl-zoo3's `noise_type` / `noise_std` keys: rl-zoo3 builds that noise with
-# action_space.shape[0] (the number of agents) and it breaks on (n_agents, act_dim) actions.
+# rl-zoo3's own `noise_type` / `noise_std` keys work too (SB3 action noise, each agent's std
+# spread over its action dims) and replace `exploration_noise`.
+# `monitor_kwargs` adds is_success to the monitor files where the paper defines success.
 # The budgets (n_timesteps) are starting points, not tuned results.
 
 # The MADDPG paper (Lowe et al., 2017): Adam 1e-2, gamma 0.95, tau 0.01, batch 1024, one
@@ -66,6 +67,8 @@ sb3_maddpg/SimpleSpeakerListener-v0:
   batch_size: 1024
   policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU, n_critics=2, simplex_actions=True)"
   policy_delay: 2
+  # info["is_success"] at episode end (the paper's success): in the monitor files for `plot_train -y success`.
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
 
 # The paper's navigation and predator-prey runs used 128 units.
 sb3_maddpg/SimpleSpread-v0:
@@ -74,6 +77,8 @@ sb3_maddpg/SimpleSpread-v0:
 
 sb3_maddpg/SimpleAdversary-v0:
   <<: *mpe
+  # info["is_success"] at episode end (the paper's success): in the monitor files for `plot_train -y success`.
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
 
 sb3_maddpg/SimpleTag-v0:
   <<: *mpe
@@ -81,11 +86,13 @@ sb3_maddpg/SimpleTag-v0:
 
 sb3_maddpg/SimpleCrypto-v0:
   <<: *mpe
+  # info["is_success"] at episode end (the paper's success): in the monitor files for `plot_train -y success`.
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
 
-# Collaborative drawing with the seed's 20 agents, the settings of `examples/drawing.py --credit
+# Collaborative drawing with Nataraj and Pai's 20 agents, the settings of `examples/drawing.py --credit
 # difference` (docs/results.rst: 1,000 episodes beat random agents on every task metric). Each agent
 # is credited with its difference reward, its own -|D_i| (tracing) or D_i (filling), which sums to
-# the seed's shared term; with the shared term itself 1,000 episodes did not beat random agents.
+# Nataraj and Pai's shared term; with the shared term itself 1,000 episodes did not beat random agents.
 # MADDPG's critics see the env's global state (critic_input "auto").
 sb3_maddpg/ImageTracing-v0: &drawing
   <<: *mpe
@@ -116,6 +123,8 @@ sb3_maddpg/PressurePlate-linear-4p-v0: &pressureplate
   max_grad_norm: 0.5
   actor_reg: !!float 1e-3
   policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU)"
+  # info["is_success"] at episode end (the paper's success): in the monitor files for `plot_train -y success`.
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
 
 sb3_maddpg/PressurePlate-linear-5p-v0:
   <<: *pressureplate
@@ -125,13 +134,13 @@ sb3_maddpg/PressurePlate-linear-6p-v0:
   <<: *pressureplate
   n_timesteps: !!float 4e6
 
-# The timed-plate seed anneals the Gumbel-softmax temperature.
+# The PressurePlate report anneals the Gumbel-softmax temperature.
 sb3_maddpg/PressurePlateTimed-v0:
   <<: *pressureplate
   gumbel_temperature: lin_1.0_0.5
 
-# Rover domain, the seed's learners: 2x512 tanh actors, critics with 512-wide tanh state and
-# action branches, lr 1e-4, tau 1e-3, gamma 0.99, batch 512, noise 0.5 (the seed's noise is
+# Rover domain, the rover paper's learners: 2x512 tanh actors, critics with 512-wide tanh state and
+# action branches, lr 1e-4, tau 1e-3, gamma 0.99, batch 512, noise 0.5 (the paper's noise is
 # Ornstein-Uhlenbeck: rl-zoo3 reserves `noise_type`, so it is Gaussian here), 50-step episodes.
 sb3_maddpg/RoverDomain-v0:
   n_timesteps: !!float 1e6
