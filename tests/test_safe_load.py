@@ -302,7 +302,7 @@ def test_a_replay_buffer_that_does_not_fit_is_refused(saved, tmp_path):
     model, _ = saved
     model.save_replay_buffer(tmp_path / "buffer")
     four = MADDPG("MlpPolicy", gym.make(SPREAD, N=4), **TINY)
-    with pytest.raises(ValueError, match="does not fit this model: its observation space"):
+    with pytest.raises(ValueError, match="does not fit this model: it holds 3 agents, the model has 4"):
         four.load_replay_buffer(tmp_path / "buffer")
     other_step = MADDPG.load(tmp_path / "m.zip", env=gym.make(SPREAD)).learn(5, reset_num_timesteps=False)
     with pytest.raises(ValueError, match="saved at step 30, but this model is at step 35"):

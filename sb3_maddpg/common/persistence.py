@@ -16,7 +16,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.save_util import load_from_pkl
 
-from sb3_maddpg.common.buffers import MultiAgentReplayBuffer
+from sb3_maddpg.common.buffers import check_replay_buffer_fits
 from sb3_maddpg.common.safe_serialization import (
     FORMAT_VERSION,
     MANIFEST_MEMBER,
@@ -304,33 +304,6 @@ def read_replay_buffer(
         if file is not path:
             file.close()
     return buffer, metadata
-
-
-def check_replay_buffer_fits(buffer: ReplayBuffer, model: BaseAlgorithm, source: str) -> None:
-    """Refuse a buffer another model made: other spaces, agents, envs, state or sub-policies.
-
-    :raises ValueError: naming what differs
-    """
-    agent_spec = getattr(model, "agent_spec", None)
-    expected = {
-        "observation space": (buffer.observation_space, model.observation_space),
-        "action space": (buffer.action_space, model.action_space),
-        "number of agents": (getattr(buffer, "n_agents", None), agent_spec.n_agents if agent_spec else None),
-        "number of sub-policies": (getattr(buffer, "n_sub_policies", 1), getattr(model, "n_sub_policies", 1)),
-    }
-    if model.env is not None:
-        expected["number of envs"] = (buffer.n_envs, model.n_envs)
-    wanted_state = model.replay_buffer_kwargs.get("state_dim") if model.replay_buffer_kwargs else None
-    if isinstance(model.replay_buffer, MultiAgentReplayBuffer):
-        expected["global state size"] = (getattr(buffer, "state_dim", None), wanted_state)
-    if isinstance(model.replay_buffer, MultiAgentReplayBuffer) and not isinstance(buffer, MultiAgentReplayBuffer):
-        raise ValueError(f"{source} holds a {type(buffer).__name__}; this model needs a MultiAgentReplayBuffer.")
-    for what, (saved, wanted) in expected.items():
-        if saved is not None and wanted is not None and saved != wanted:
-            raise ValueError(
-                f"{source} does not fit this model: its {what} is {saved}, the model's is {wanted}. "
-                "Load the buffer saved with this model (same env, agents and options)."
-            )
 
 
 def check_agent_spec(saved: AgentSpec | None, current: AgentSpec | None) -> None:
