@@ -43,6 +43,13 @@ ENV_TABLE: dict[str, tuple[str, dict[str, Any]]] = {
 #: the same numpy calls. ``sb3_maddpg.make_vec_env`` uses these, SB3's ``make_vec_env`` for the others.
 BATCHED_ENV_TABLE: dict[str, tuple[str, dict[str, Any]]] = {
     "RoverDomain-v0": (f"{_ENVS}.rover.rover_domain_v0:batched_env", {}),
+    # The MPE scenarios on the batched particle world (equal to mpe2's: tests/envs/test_mpe_batched.py).
+    "SimpleSpeakerListener-v0": (f"{_ENVS}.mpe.batched:SimpleSpeakerListenerBatch", {}),
+    "SimpleSpread-v0": (f"{_ENVS}.mpe.batched:SimpleSpreadBatch", {}),
+    "SimplePush-v0": (f"{_ENVS}.mpe.batched:SimplePushBatch", {}),
+    "SimpleAdversary-v0": (f"{_ENVS}.mpe.batched:SimpleAdversaryBatch", {}),
+    "SimpleTag-v0": (f"{_ENVS}.mpe.batched:SimpleTagBatch", {}),
+    "SimpleCrypto-v0": (f"{_ENVS}.mpe.batched:SimpleCryptoBatch", {}),
 }
 
 

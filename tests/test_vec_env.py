@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
 from conftest import SPREAD
 from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.monitor import load_results
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from sb3_maddpg import IDDPG, MADDPG, make_vec_env
@@ -77,9 +79,37 @@ def test_same_seed_same_model():
         assert th.equal(first, second)
 
 
-def test_other_envs_fall_back_to_sb3_make_vec_env():
-    venv = make_vec_env(SPREAD, n_envs=2, seed=0)
+def test_mpe_ids_get_the_batched_form():
+    venv = make_vec_env(SPREAD, n_envs=64, seed=0)
+    assert isinstance(venv, BatchedVecEnv) and venv.num_envs == 64
+    assert venv.reset().shape == (64, *venv.observation_space.shape)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"env_kwargs": {"num_agent_neighbors": 1}},  # an mpe2 option the batch does not implement
+        {"wrapper_class": gym.wrappers.RecordEpisodeStatistics},
+        {"vec_env_cls": DummyVecEnv, "env_kwargs": {"curriculum": True}},
+    ],
+)
+def test_what_the_batch_cannot_do_falls_back_to_sb3_make_vec_env(kwargs):
+    venv = make_vec_env(SPREAD, n_envs=2, seed=0, **kwargs)
     assert isinstance(venv, DummyVecEnv) and venv.num_envs == 2
+
+
+def test_monitor_csv_and_info_keywords(tmp_path):
+    venv = make_vec_env(
+        SPREAD, n_envs=3, seed=0, monitor_dir=str(tmp_path), monitor_kwargs={"info_keywords": ("metrics",)}
+    )
+    venv.reset()
+    for _ in range(50):  # two 25-step episodes per world
+        _, _, dones, infos = venv.step(np.full((3, *venv.action_space.shape), 0.5, dtype=np.float32))
+    assert dones.all() and "metrics" in infos[0]["episode"]
+    venv.close()
+    results = load_results(str(tmp_path))
+    assert len(results) == 6 and set(results["l"]) == {25} and "metrics" in results.columns
+    assert (results["t"] >= 0).all()
 
 
 def test_bad_team_reward_is_explained():

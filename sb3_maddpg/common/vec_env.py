@@ -11,20 +11,23 @@ the joint ``observation_space`` / ``action_space``, ``worlds`` (one env per worl
 :class:`BatchedVecEnv` gives SB3 what :class:`~sb3_maddpg.envs.JointEnv` behind a ``Monitor`` and a
 ``DummyVecEnv`` would: the scalar team reward, automatic resets with ``terminal_observation``, and
 in each ``info`` the per-agent rewards, terminations, truncations, metrics, global states, and at
-an episode's end ``agent_episode_returns`` and Monitor's ``episode`` record.
+an episode's end ``agent_episode_returns`` and Monitor's ``episode`` record (and its CSV row, when
+``monitor_file`` is set: Monitor's work is done here once, with no ``Monitor`` per world).
 """
 
 from __future__ import annotations
 
+import functools
+import os
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
-from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.monitor import Monitor, ResultsWriter
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
 from sb3_maddpg.envs.joint_env import TEAM_REWARDS, load_entry_point
@@ -36,9 +39,18 @@ class BatchedVecEnv(VecEnv):
 
     :param batch: the batched env
     :param team_reward: ``"mean"`` (default) or ``"sum"`` of the agents' rewards, the scalar reward SB3 sees
+    :param monitor_file: where to write Monitor's CSV of every world's episodes (SB3's ``Monitor``
+        naming: ``.monitor.csv`` is appended); ``None`` writes none
+    :param info_keywords: info keys to copy into each episode record (Monitor's ``info_keywords``)
     """
 
-    def __init__(self, batch: Any, team_reward: str = "mean") -> None:
+    def __init__(
+        self,
+        batch: Any,
+        team_reward: str = "mean",
+        monitor_file: str | None = None,
+        info_keywords: tuple[str, ...] = (),
+    ) -> None:
         if team_reward not in TEAM_REWARDS:
             raise ValueError(f"team_reward must be one of {TEAM_REWARDS}, got {team_reward!r}.")
         self.batch, self.team_reward = batch, team_reward
@@ -50,8 +62,14 @@ class BatchedVecEnv(VecEnv):
         self._actions: np.ndarray | None = None
         self._returns = np.zeros((self.num_envs, self.agent_spec.n_agents))
         self._lengths = np.zeros(self.num_envs, dtype=np.int64)
-        self._starts = np.full(self.num_envs, time.time())
         self._state: np.ndarray | None = None
+        # As Monitor: an episode's "t" is the time since the monitor started.
+        self._t_start = time.time()
+        self.info_keywords = tuple(info_keywords)
+        self._results_writer: ResultsWriter | None = None
+        if monitor_file is not None:
+            header = {"t_start": self._t_start, "env_id": str(batch.metadata.get("name"))}
+            self._results_writer = ResultsWriter(monitor_file, header=header, extra_keys=self.info_keywords)
 
     def reset(self) -> np.ndarray:
         observations = self.batch.reset(seeds=self._seeds, options=self._options)
@@ -59,17 +77,25 @@ class BatchedVecEnv(VecEnv):
         self._reset_options()
         self._returns[:] = 0.0
         self._lengths[:] = 0
-        self._starts[:] = time.time()
         self._state = self.batch.state() if self._has_state else None
         self.reset_infos = [{} for _ in range(self.num_envs)]
         self._store_reset_infos(range(self.num_envs))
         return observations
 
+    def _metric_dicts(self, metrics: dict[str, np.ndarray], worlds: Any = None) -> list[dict[str, float]]:
+        """One ``{name: float}`` per world (or per world of ``worlds``), converted in one ``tolist``."""
+        keys = list(metrics)
+        if not keys:
+            return [{} for _ in range(self.num_envs if worlds is None else len(worlds))]
+        table = np.stack([np.asarray(metrics[key], dtype=np.float64) for key in keys], axis=1)
+        if worlds is not None:
+            table = table[np.asarray(list(worlds), dtype=np.intp)]
+        return [dict(zip(keys, row, strict=True)) for row in table.tolist()]
+
     def _store_reset_infos(self, worlds: Sequence[int]) -> None:
         """Keep what ``JointEnv.reset`` returns as ``info`` for the worlds just reset (after ``self._state``)."""
-        metrics = self.batch.metrics()
-        for i in worlds:
-            info: dict[str, Any] = {"metrics": {key: float(values[i]) for key, values in metrics.items()}}
+        for i, metrics in zip(worlds, self._metric_dicts(self.batch.metrics(), worlds), strict=True):
+            info: dict[str, Any] = {"metrics": metrics}
             if self._state is not None:
                 info["state"] = self._state[i].copy()
             self.reset_infos[i] = info
@@ -92,37 +118,34 @@ class BatchedVecEnv(VecEnv):
         self._returns += agent_rewards
         self._lengths += 1
         next_state = self.batch.state() if self._has_state else None
-        infos: list[dict[str, Any]] = []
-        for i in range(self.num_envs):
-            info: dict[str, Any] = {
-                "agent_rewards": agent_rewards[i],
-                "agent_terminations": terminations[i],
-                "agent_truncations": truncations[i],
-                "metrics": {key: float(values[i]) for key, values in metrics.items()},
-                "TimeLimit.truncated": bool(dones[i] and not terminated[i]),
+        # One dict per world is SB3's protocol; build them from rows and lists made in a few numpy calls.
+        infos: list[dict[str, Any]] = [
+            {
+                "agent_rewards": rewards,
+                "agent_terminations": terms,
+                "agent_truncations": truncs,
+                "metrics": world_metrics,
+                "TimeLimit.truncated": timeout,
             }
-            if next_state is not None:
+            for rewards, terms, truncs, world_metrics, timeout in zip(
+                agent_rewards,
+                terminations,
+                truncations,
+                self._metric_dicts(metrics),
+                (dones & ~terminated).tolist(),
+                strict=True,
+            )
+        ]
+        if next_state is not None:
+            for i, info in enumerate(infos):
                 info["state"], info["next_state"] = self._state[i], next_state[i]
-            infos.append(info)
         ended = np.flatnonzero(dones)
         if len(ended):
-            now = time.time()
-            for i in ended:
-                info = infos[i]
-                returns = self._returns[i].astype(np.float32)
-                team_return = returns.sum() if self.team_reward == "sum" else returns.mean()
-                info["agent_episode_returns"] = returns
-                info["episode"] = {
-                    "r": float(team_return),
-                    "l": int(self._lengths[i]),
-                    "t": round(now - self._starts[i], 6),
-                }
-                info["terminal_observation"] = observations[i].copy()
+            self._end_episodes(ended, observations, infos)
             # The batch returns new observation arrays every step: the ended rows can be overwritten.
             observations[dones] = self.batch.reset(worlds=dones)[dones]
             self._returns[dones] = 0.0
             self._lengths[dones] = 0
-            self._starts[dones] = now
             if next_state is not None:
                 next_state = self.batch.state()  # the new episodes' first states
         self._state = next_state
@@ -130,7 +153,25 @@ class BatchedVecEnv(VecEnv):
             self._store_reset_infos(ended)
         return observations, team, dones, infos
 
+    def _end_episodes(self, ended: np.ndarray, observations: np.ndarray, infos: list[dict[str, Any]]) -> None:
+        """Monitor's work for the worlds whose episode ended: the records, and the CSV rows."""
+        elapsed = round(time.time() - self._t_start, 6)
+        returns = self._returns[ended].astype(np.float32)
+        team_returns = returns.sum(axis=1) if self.team_reward == "sum" else returns.mean(axis=1)
+        for row, i in enumerate(ended.tolist()):
+            info = infos[i]
+            episode = {"r": round(float(team_returns[row]), 6), "l": int(self._lengths[i]), "t": elapsed}
+            for key in self.info_keywords:
+                episode[key] = info[key]
+            info["agent_episode_returns"] = returns[row]
+            info["episode"] = episode
+            info["terminal_observation"] = observations[i].copy()
+            if self._results_writer is not None:
+                self._results_writer.write_row(episode)
+
     def close(self) -> None:
+        if self._results_writer is not None:
+            self._results_writer.close()
         self.batch.close()
 
     def get_images(self) -> Sequence[np.ndarray | None]:
@@ -160,29 +201,95 @@ class BatchedVecEnv(VecEnv):
         return [issubclass(Monitor, wrapper_class) for _ in self._get_indices(indices)]
 
 
+def batched_env_factory(env_id: Any, env_kwargs: dict[str, Any] | None = None) -> Callable[..., Any] | None:
+    """The batched-env factory of a registered id (its ``BATCHED_ENV_TABLE`` entry), or ``None``.
+
+    ``None`` as well when a keyword asks for something the batched form does not implement
+    (its ``check_options`` raises), so the caller falls back to single envs.
+    """
+    if not isinstance(env_id, str) or not env_id.startswith(f"{NAMESPACE}/"):
+        return None
+    entry = BATCHED_ENV_TABLE.get(env_id.removeprefix(f"{NAMESPACE}/"))
+    if entry is None or "teams" in (env_kwargs or {}):
+        return None
+    factory_path, defaults = entry
+    factory = load_entry_point(factory_path)
+    check = getattr(factory, "check_options", None)
+    if check is not None:
+        try:
+            check({**defaults, **(env_kwargs or {})})
+        except ValueError:
+            return None
+    return functools.partial(factory, **defaults)
+
+
 def make_vec_env(
-    env_id: str,
+    env_id: str | Callable[..., gym.Env],
     n_envs: int = 1,
     seed: int | None = None,
+    start_index: int = 0,
+    monitor_dir: str | None = None,
+    wrapper_class: Callable[[gym.Env], gym.Env] | None = None,
     env_kwargs: dict[str, Any] | None = None,
-    team_reward: str = "mean",
+    vec_env_cls: type[VecEnv] | None = None,
+    vec_env_kwargs: dict[str, Any] | None = None,
+    monitor_kwargs: dict[str, Any] | None = None,
+    wrapper_kwargs: dict[str, Any] | None = None,
+    team_reward: str | None = None,
 ) -> VecEnv:
     """``n_envs`` copies of a registered env: its batched form where it has one, else SB3's ``make_vec_env``.
 
-    :param env_id: a registered id, such as ``"sb3_maddpg/RoverDomain-v0"``
+    The arguments are SB3's ``make_vec_env``'s (and mean the same), plus ``team_reward``. The
+    batched form (a :class:`BatchedVecEnv`) is used for an id of ``BATCHED_ENV_TABLE`` when no
+    ``wrapper_class`` is given, ``vec_env_cls`` is ``None`` or ``DummyVecEnv`` (the batch
+    replaces it) and the batch implements every keyword; otherwise SB3's ``make_vec_env`` builds
+    ``vec_env_cls`` of single envs behind ``Monitor``, as it would.
+
+    :param env_id: a registered id, such as ``"sb3_maddpg/SimpleSpread-v0"`` (or a callable: SB3's path)
     :param n_envs: number of worlds
-    :param seed: world ``i`` is seeded with ``seed + i`` (as in SB3's ``make_vec_env``)
+    :param seed: world ``i`` is seeded with ``seed + start_index + i`` (as in SB3's ``make_vec_env``)
+    :param start_index: index of the first world (its Monitor file's name and seed offset)
+    :param monitor_dir: where the Monitor CSV goes (one file ``<start_index>.monitor.csv`` for a batch)
+    :param wrapper_class: a gymnasium wrapper of each single env (rules out the batched form)
     :param env_kwargs: keywords of the env
-    :param team_reward: ``"mean"`` or ``"sum"`` of the agents' rewards
+    :param vec_env_cls: the ``VecEnv`` class for single envs
+    :param vec_env_kwargs: keywords of ``vec_env_cls``
+    :param monitor_kwargs: keywords of ``Monitor`` (the batch honours ``info_keywords``)
+    :param wrapper_kwargs: keywords of ``wrapper_class``
+    :param team_reward: ``"mean"`` (default) or ``"sum"`` of the agents' rewards
     :return: a ``VecEnv`` whose worlds are the env of ``gymnasium.make(env_id, **env_kwargs)``
     """
     env_kwargs = dict(env_kwargs or {})
-    name = env_id.removeprefix(f"{NAMESPACE}/")
-    if env_id.startswith(f"{NAMESPACE}/") and name in BATCHED_ENV_TABLE:
-        factory, defaults = BATCHED_ENV_TABLE[name]
-        batch = load_entry_point(factory)(n_envs=n_envs, **{**defaults, **env_kwargs})
-        vec_env = BatchedVecEnv(batch, team_reward=team_reward)
+    if team_reward is None:
+        team_reward = env_kwargs.pop("team_reward", "mean")
+    else:
+        env_kwargs.pop("team_reward", None)
+    factory = None
+    if wrapper_class is None and vec_env_cls in (None, DummyVecEnv):
+        factory = batched_env_factory(env_id, env_kwargs)
+    if factory is not None:
+        monitor_kwargs = dict(monitor_kwargs or {})
+        vec_env = BatchedVecEnv(
+            factory(n_envs=n_envs, **env_kwargs),
+            team_reward=team_reward,
+            monitor_file=None if monitor_dir is None else os.path.join(monitor_dir, str(start_index)),
+            info_keywords=tuple(monitor_kwargs.get("info_keywords", ())),
+        )
         if seed is not None:
-            vec_env.seed(seed)
+            vec_env.seed(seed + start_index)
         return vec_env
-    return sb3_make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs={**env_kwargs, "team_reward": team_reward})
+    if isinstance(env_id, str):
+        env_kwargs["team_reward"] = team_reward
+    return sb3_make_vec_env(
+        env_id,
+        n_envs=n_envs,
+        seed=seed,
+        start_index=start_index,
+        monitor_dir=monitor_dir,
+        wrapper_class=wrapper_class,
+        env_kwargs=env_kwargs,
+        vec_env_cls=vec_env_cls,
+        vec_env_kwargs=vec_env_kwargs,
+        monitor_kwargs=monitor_kwargs,
+        wrapper_kwargs=wrapper_kwargs,
+    )

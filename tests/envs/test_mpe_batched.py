@@ -1,0 +1,125 @@
+"""The batched MPE scenarios against mpe2: the same start states, actions and episodes give the same worlds.
+
+Each case steps ``make_vec_env(id, n_envs=3, seed=s)`` (the batched form) beside SB3's
+``make_vec_env`` of the single envs (mpe2 under :class:`JointEnv`, ``Monitor`` and
+``DummyVecEnv``, seeded ``s + k``) with the same random actions, through several episodes
+and their automatic resets. After every step the float64 world state (positions, velocities,
+messages) must agree with mpe2's to 1e-9, and observations, rewards, dones, metrics, terminal
+observations and Monitor's episode records to 1e-5.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
+
+from sb3_maddpg import make_vec_env
+from sb3_maddpg.common.vec_env import BatchedVecEnv
+
+pytest.importorskip("mpe2")
+
+SCENARIOS = {
+    "SimpleSpeakerListener-v0": {},
+    "SimpleSpread-v0": {},
+    "SimplePush-v0": {},
+    "SimpleAdversary-v0": {},
+    "SimpleTag-v0": {},
+    "SimpleCrypto-v0": {},
+}
+N_ENVS, STEPS = 3, 170  # 510 world steps, 6-7 episodes per world
+WORLD_TOL, VALUE_TOL = 1e-9, 1e-5
+
+
+def _mpe2_state(dummy, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    world = dummy.envs[k].unwrapped.par_env.world
+    entities = world.agents + world.landmarks
+    pos = np.array([e.state.p_pos for e in entities])
+    vel = np.array([e.state.p_vel for e in entities])
+    comm = np.array([a.state.c for a in world.agents], dtype=np.float64).reshape(len(world.agents), world.dim_c)
+    return pos, vel, comm
+
+
+def _random_actions(rng: np.random.Generator, venv, discrete: bool) -> np.ndarray:
+    space = venv.action_space
+    if discrete:
+        return rng.integers(0, space.nvec, (venv.num_envs, *space.shape))
+    # Some actions out of the box, to exercise the clipping.
+    return rng.uniform(-0.2, 1.2, (venv.num_envs, *space.shape)).astype(np.float32)
+
+
+def _assert_info_equal(info: dict, expected: dict) -> None:
+    assert info.keys() == expected.keys()
+    for key, value in expected.items():
+        if key == "episode":
+            assert info[key]["l"] == value["l"]
+            assert info[key]["r"] == pytest.approx(value["r"], abs=VALUE_TOL)
+        elif key == "metrics":
+            assert info[key].keys() == value.keys()
+            for name, number in value.items():
+                assert info[key][name] == pytest.approx(number, abs=VALUE_TOL), name
+        else:
+            np.testing.assert_allclose(np.asarray(info[key], float), np.asarray(value, float), atol=VALUE_TOL)
+
+
+def run_against_mpe2(name: str, continuous: bool, seed: int, steps: int = STEPS, **kwargs) -> dict[str, float]:
+    env_id = f"sb3_maddpg/{name}"
+    env_kwargs = {**SCENARIOS.get(name, {}), **kwargs, "continuous_actions": continuous}
+    batched = make_vec_env(env_id, n_envs=N_ENVS, seed=seed, env_kwargs=env_kwargs)
+    dummy = sb3_make_vec_env(env_id, n_envs=N_ENVS, seed=seed, env_kwargs=env_kwargs)
+    assert isinstance(batched, BatchedVecEnv)
+    assert batched.observation_space == dummy.observation_space and batched.action_space == dummy.action_space
+    np.testing.assert_array_equal(batched.reset(), dummy.reset())
+    for k in range(N_ENVS):
+        _assert_info_equal(batched.reset_infos[k], dummy.reset_infos[k])
+    rng = np.random.default_rng(seed)
+    world = batched.batch.world
+    worst = {"world": 0.0, "obs": 0.0, "episodes": 0, "contacts": 0.0}
+    for _ in range(steps):
+        actions = _random_actions(rng, batched, not continuous)
+        obs, team, dones, infos = batched.step(actions)
+        obs_d, team_d, dones_d, infos_d = dummy.step(actions)
+        # The batch has reset the ended worlds: compare with the single envs' new episodes.
+        for k in range(N_ENVS):
+            pos, vel, comm = _mpe2_state(dummy, k)
+            for ours, theirs in ((world.pos[k], pos), (world.vel[k], vel), (world.comm[k], comm)):
+                np.testing.assert_allclose(ours, theirs, rtol=0, atol=WORLD_TOL)
+                worst["world"] = max(worst["world"], float(np.abs(ours - theirs).max(initial=0.0)))
+        np.testing.assert_allclose(obs, obs_d, rtol=0, atol=VALUE_TOL)
+        worst["obs"] = max(worst["obs"], float(np.abs(obs - obs_d).max()))
+        np.testing.assert_allclose(team, team_d, rtol=0, atol=VALUE_TOL)
+        np.testing.assert_array_equal(dones, dones_d)
+        for info, info_d in zip(infos, infos_d, strict=True):
+            _assert_info_equal(info, info_d)
+        worst["episodes"] += int(dones.sum())
+        worst["contacts"] += sum(
+            info["metrics"].get("collisions_step", info["metrics"].get("touches_step", 0.0)) for info in infos
+        )
+        for k in np.flatnonzero(dones):
+            _assert_info_equal(batched.reset_infos[k], dummy.reset_infos[k])
+    batched.close()
+    dummy.close()
+    return worst
+
+
+@pytest.mark.parametrize("continuous", [True, False], ids=["continuous", "discrete"])
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_equal_to_mpe2(name: str, continuous: bool) -> None:
+    worst = run_against_mpe2(name, continuous, seed=11)
+    assert worst["episodes"] >= 3 * N_ENVS, "the test should cross several episodes"
+    if name in ("SimpleSpread-v0", "SimpleTag-v0"):
+        assert worst["contacts"] > 0, "the test should exercise the contact forces"
+
+
+@pytest.mark.parametrize(
+    ("name", "kwargs"),
+    [
+        ("SimpleSpread-v0", {"N": 6, "local_ratio": 0.3}),
+        ("SimpleTag-v0", {"num_good": 2, "num_adversaries": 4, "num_obstacles": 3}),
+        ("SimpleAdversary-v0", {"N": 3}),
+        ("SimpleSpread-v0", {"terminate_on_success": True, "max_cycles": 40}),
+        ("SimpleTag-v0", {"terminate_on_success": True}),
+    ],
+)
+def test_equal_to_mpe2_with_options(name: str, kwargs: dict) -> None:
+    run_against_mpe2(name, continuous=True, seed=3, steps=60, **kwargs)
