@@ -348,6 +348,8 @@ class MPEBatch:
     # -- single envs ----------------------------------------------------------------------
     def load_into(self, env: Any, index: int) -> Any:
         """Put world ``index``'s state (positions, velocities, messages, goals, colours) into a single env."""
+        if not env.agents:
+            env.reset()  # mpe2's wrappers render or step nothing before a first reset
         mpe2_env = env._mpe2
         mpe2_env.scenario.reset_world(mpe2_env.world, _ReplayDraws(self.goals[index].tolist()))
         entities = mpe2_env.world.entities

@@ -123,3 +123,79 @@ def test_equal_to_mpe2(name: str, continuous: bool) -> None:
 )
 def test_equal_to_mpe2_with_options(name: str, kwargs: dict) -> None:
     run_against_mpe2(name, continuous=True, seed=3, steps=60, **kwargs)
+
+
+def test_twenty_agents_equal_to_mpe2() -> None:
+    """N = 20: the contact table (190 pairs, 19 partners each) sums in mpe2's order."""
+    worst = run_against_mpe2("SimpleSpread-v0", continuous=True, seed=5, steps=30, N=20)
+    assert worst["contacts"] > 0
+
+
+def _batched(name: str = "SimpleSpread-v0", n_envs: int = 4, **env_kwargs):
+    venv = make_vec_env(f"sb3_maddpg/{name}", n_envs=n_envs, seed=0, env_kwargs=env_kwargs)
+    venv.reset()
+    return venv
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_non_finite_action_names_agent_and_world_and_steps_nothing(bad: float) -> None:
+    venv = _batched()
+    actions = np.full((4, *venv.action_space.shape), 0.5, dtype=np.float32)
+    venv.step(actions)
+    world = venv.batch.world
+    before = world.pos.copy(), world.vel.copy(), venv.batch._steps.copy()
+    actions[2, 1, 3] = bad
+    with pytest.raises(ValueError, match=r"agent 'agent_1' in world 2 is NaN or inf"):
+        venv.step(actions)
+    for now, then in zip((world.pos, world.vel, venv.batch._steps), before, strict=True):
+        np.testing.assert_array_equal(now, then)
+    actions[2, 1, 3] = 0.5
+    venv.step(actions)  # and the worlds go on
+    assert (venv.batch._steps == 2).all()
+
+
+def test_wrong_shapes_and_discrete_ranges_are_explained() -> None:
+    venv = _batched()
+    with pytest.raises(ValueError, match=r"Expected actions of shape \(4, 3, 5\)"):
+        venv.step(np.zeros((4, 3, 4), dtype=np.float32))
+    discrete = _batched("SimpleSpeakerListener-v0", continuous_actions=False)
+    with pytest.raises(ValueError, match=r"agent 'speaker_0' in world 1 is out of range"):
+        discrete.step(np.array([[0, 0], [3, 0], [0, 0], [0, 0]]))
+    with pytest.raises(ValueError, match=r"agent 'listener_0' in world 0 is not an integer"):
+        discrete.step(np.array([[0, 0.5], [0, 0], [0, 0], [0, 0]]))
+
+
+def test_unknown_options_are_refused_by_the_batch() -> None:
+    from sb3_maddpg.envs.mpe._batch import UnsupportedOption
+    from sb3_maddpg.envs.mpe.batched import SimpleTagBatch
+
+    with pytest.raises(UnsupportedOption, match="curriculum=True"):
+        SimpleTagBatch(n_envs=2, curriculum=True)
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_render_and_world_envs_show_the_batch_state(name: str) -> None:
+    env_id = f"sb3_maddpg/{name}"
+    batched = make_vec_env(env_id, n_envs=2, seed=4, env_kwargs={"render_mode": "rgb_array"})
+    dummy = sb3_make_vec_env(env_id, n_envs=2, seed=4, env_kwargs={"render_mode": "rgb_array"})
+    batched.reset(), dummy.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(7):
+        actions = _random_actions(rng, batched, discrete=False)
+        batched.step(actions), dummy.step(actions)
+    frames, expected = batched.get_images(), dummy.get_images()
+    for frame, frame_d in zip(frames, expected, strict=True):
+        np.testing.assert_array_equal(frame, frame_d)
+    # env_method reaches a single env holding world 1's state (here mpe2's state(): every observation).
+    np.testing.assert_array_equal(batched.env_method("state", indices=[1])[0], dummy.envs[1].unwrapped.par_env.state())
+
+
+def test_message_noise_is_drawn_per_world() -> None:
+    from sb3_maddpg.envs.particle.batch import BatchedParticleWorld
+
+    world = BatchedParticleWorld(n_envs=500, n_agents=2, dim_c=3, silent=[False, True], c_noise=0.2)
+    world.pos[:, 1] = 1.0  # apart (coincident entities give mpe2's NaN contact force)
+    world.step(np.zeros((500, 2, 2)), np.ones((500, 2, 3)))
+    assert world.comm[:, 0].mean() == pytest.approx(1.0, abs=0.03)
+    assert world.comm[:, 0].std() == pytest.approx(0.2, abs=0.02)
+    np.testing.assert_array_equal(world.comm[:, 1], 0.0)  # silent
