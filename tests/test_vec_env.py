@@ -115,3 +115,24 @@ def test_monitor_csv_and_info_keywords(tmp_path):
 def test_bad_team_reward_is_explained():
     with pytest.raises(ValueError, match="team_reward must be one of"):
         BatchedVecEnv(batched_env(2), team_reward="max")
+
+
+def test_zoo_train_with_n_envs_uses_the_batch_and_writes_monitor_csv(tmp_path, monkeypatch):
+    from sb3_maddpg.common import vec_env as vec_env_module
+    from sb3_maddpg.zoo import cli
+
+    made = []
+    original = vec_env_module.make_vec_env
+
+    def spy(*args, **kwargs):
+        made.append(original(*args, **kwargs))
+        return made[-1]
+
+    monkeypatch.setattr(vec_env_module, "make_vec_env", spy)
+    params = ["n_envs:16", "learning_starts:50", "batch_size:32", "buffer_size:2000", "train_freq:6"]
+    cli.main(["train", "--algo", "maddpg", "--env", SPREAD, "-f", str(tmp_path), "-n", "800", "--seed", "0",
+              "--eval-freq", "-1", "-params", *params])  # fmt: skip
+    assert made and isinstance(made[0], BatchedVecEnv) and made[0].num_envs == 16
+    (run,) = (tmp_path / "maddpg").glob("sb3_maddpg-SimpleSpread-v0_*")
+    results = load_results(str(run))
+    assert len(results) == 16 * 2 and set(results["l"]) == {25}

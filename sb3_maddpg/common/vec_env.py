@@ -293,3 +293,40 @@ def make_vec_env(
         monitor_kwargs=monitor_kwargs,
         wrapper_kwargs=wrapper_kwargs,
     )
+
+
+def _zoo_make_vec_env(env_id: str, sb3_make: Callable[..., VecEnv], env_fn: Any, **kwargs: Any) -> VecEnv:
+    """rl-zoo3's ``make_vec_env(make_env, ...)`` call, answered with the batched form where there is one."""
+    batchable = kwargs.get("wrapper_class") is None and kwargs.get("vec_env_cls") in (None, DummyVecEnv)
+    if batchable and batched_env_factory(env_id, kwargs.get("env_kwargs")) is not None:
+        return make_vec_env(env_id, **kwargs)
+    return sb3_make(env_fn, **kwargs)
+
+
+def use_batched_envs_in_rl_zoo3() -> None:
+    """Make rl-zoo3's ``ExperimentManager.create_envs`` build batched envs for the ids that have them. Idempotent.
+
+    rl-zoo3 calls SB3's ``make_vec_env`` with a closure over the env's spec; during
+    ``create_envs`` that call goes to :func:`make_vec_env` with the experiment's env id and the
+    same arguments (``n_envs`` from the YAML, ``seed``, ``env_kwargs``, ``monitor_dir``,
+    ``wrapper_class``, ``vec_env_cls``, ``monitor_kwargs``), which falls back to SB3's call for
+    what the batch cannot do.
+    """
+    import rl_zoo3.exp_manager as exp_manager
+
+    manager = exp_manager.ExperimentManager
+    if getattr(manager.create_envs, "batched_envs", False):
+        return
+    original = manager.create_envs
+
+    @functools.wraps(original)
+    def create_envs(self: Any, n_envs: int, eval_env: bool = False, no_log: bool = False) -> VecEnv:
+        sb3_make = exp_manager.make_vec_env
+        exp_manager.make_vec_env = functools.partial(_zoo_make_vec_env, self.env_name.gym_id, sb3_make)
+        try:
+            return original(self, n_envs, eval_env=eval_env, no_log=no_log)
+        finally:
+            exp_manager.make_vec_env = sb3_make
+
+    create_envs.batched_envs = True  # type: ignore[attr-defined]
+    manager.create_envs = create_envs

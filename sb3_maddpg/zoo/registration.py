@@ -84,6 +84,9 @@ def register(playback: bool = False) -> None:
     rl_zoo3.hyperparams_opt.HYPERPARAMS_CONVERTER.update(
         maddpg=samplers.convert_maddpg_params, iddpg=samplers.convert_iddpg_params
     )
+    from sb3_maddpg.common.vec_env import use_batched_envs_in_rl_zoo3
+
+    use_batched_envs_in_rl_zoo3()  # YAML n_envs: 16 gets one batched VecEnv where the id has one
     names = yaml_namespace()
     vars(rl_zoo3.exp_manager).update(names)
     vars(rl_zoo3.utils).update(names)
