@@ -143,6 +143,9 @@ class MPEBatch:
         self.n_agents = self.world.n_agents
         self._setup_actions(mpe_world)
         self._setup_starts(mpe_world)
+        #: For each agent the other agents, ascending: ``(n_agents, n_agents - 1)`` (mpe2's ``others`` lists).
+        n = self.n_agents
+        self._others = np.array([[j for j in range(n) if j != i] for i in range(n)], dtype=np.intp).reshape(n, n - 1)
         self.setup(mpe_world)
         self._generators = [seeding.np_random(None)[0] for _ in range(self.n_envs)]
         self.goals = np.zeros((self.n_envs, len(self.goal_draws)), dtype=np.int64)
@@ -152,6 +155,7 @@ class MPEBatch:
         self._obs = np.zeros((self.n_envs, *self.observation_space.shape), dtype=np.float32)
         self.tracker = BatchMetricTracker(self.tracker_class, self.n_envs)
         self._env_cache: dict[int, Any] = {}
+        self._cache: dict[str, Any] = {}
 
     @classmethod
     def check_options(cls, env_kwargs: Mapping[str, Any]) -> None:
@@ -189,13 +193,26 @@ class MPEBatch:
     # -- geometry helpers -------------------------------------------------------------------
     @staticmethod
     def distances(delta: np.ndarray) -> np.ndarray:
-        """``sqrt(dx**2 + dy**2)`` over the last axis, as mpe2 computes it."""
+        """``sqrt(dx**2 + dy**2)`` of complex ``dx + i dy`` (or over a last axis of 2), as mpe2 computes it."""
+        if np.iscomplexobj(delta):
+            return np.sqrt(np.square(delta.real) + np.square(delta.imag))
         return np.sqrt(np.square(delta[..., 0]) + np.square(delta[..., 1]))
 
     def relative(self, entities: np.ndarray | slice, observers: np.ndarray | slice) -> np.ndarray:
-        """``p_entity - p_observer``, ``(n_envs, n_observers, n_entities, 2)``."""
-        pos = self.world.pos
-        return pos[:, None, entities] - pos[:, observers, None]
+        """``p_entity - p_observer`` as complex numbers, ``(n_envs, n_observers, n_entities)``."""
+        z = self.world.zpos
+        return z[:, None, entities] - z[:, observers, None]
+
+    def others_relative(self) -> np.ndarray:
+        """``p_other - p_agent`` for each agent's other agents in ascending order, complex ``(n_envs, n, n - 1)``."""
+        z = self.world.zpos[:, : self.n_agents]
+        return np.take(z, self._others, axis=1) - z[:, :, None]
+
+    def cached(self, key: str, compute: Any) -> Any:
+        """``compute()``, once per state: the geometry that observations, rewards and metrics share."""
+        if key not in self._cache:
+            self._cache[key] = compute()
+        return self._cache[key]
 
     # -- start states ---------------------------------------------------------------------
     def _setup_starts(self, mpe_world: Any) -> None:
@@ -239,6 +256,7 @@ class MPEBatch:
         # uniform(low, high) is low + (high - low) * random(), in numpy as here.
         pos = self._start_low + self._start_range * draws.reshape(len(indices), -1, 2)
         self.world.reset_state(indices, pos)
+        self._cache.clear()
         self._start_pos[indices] = pos
         self._steps[indices] = 0
         self.place_goals(indices)
@@ -321,6 +339,7 @@ class MPEBatch:
         actions = self._check_actions(actions)
         u, c = self.decode(actions)
         self.world.step(u, c)
+        self._cache.clear()
         self._steps += 1
         rewards = self.rewards()
         truncated = self._steps >= self.max_cycles
@@ -339,6 +358,10 @@ class MPEBatch:
 
     def _padded(self, parts: Sequence[tuple[np.ndarray | slice, Sequence[np.ndarray]]]) -> np.ndarray:
         """Write each role's observation parts (``(n_envs, n_role, k)`` float64) into the padded joint array."""
+        if len(parts) == 1 and isinstance(parts[0][0], slice) and parts[0][0] == slice(None):
+            block = np.concatenate(parts[0][1], axis=-1, dtype=np.float32)
+            if block.shape == self._obs.shape:  # every agent sees as much: no padding to write
+                return block
         obs = self._obs.copy()
         for agents, pieces in parts:
             block = np.concatenate(pieces, axis=-1, dtype=np.float32)

@@ -35,26 +35,21 @@ _MPE2_EXTRAS = {
 }
 
 
-def _others(n: int) -> np.ndarray:
-    """``(n, n - 1)``: for each agent, the other agents in ascending order (mpe2's ``others`` lists)."""
-    return np.array([[j for j in range(n) if j != i] for i in range(n)], dtype=np.intp).reshape(n, n - 1)
-
-
 def _flat(array: np.ndarray) -> np.ndarray:
-    """``(n_envs, n_agents, k, d)`` -> ``(n_envs, n_agents, k * d)``."""
+    """Complex positions ``(n_envs, n_agents, k)`` or reals ``(n_envs, n_agents, k, d)``, flat per agent."""
+    if np.iscomplexobj(array):
+        array = np.ascontiguousarray(array).view(np.float64)
     return array.reshape(*array.shape[:2], -1)
 
 
 def _own_and_relative(batch: MPEBatch) -> list[np.ndarray]:
     """Every agent's velocity, position, the landmarks' and the other agents' relative positions (spread, tag)."""
     world, n = batch.world, batch.n_agents
-    pos = world.pos[:, :n]
-    others = batch._others  # type: ignore[attr-defined]
     return [
         world.vel[:, :n],
-        pos,
-        _flat(batch.relative(slice(n, None), slice(0, n))),
-        _flat(pos[:, others] - pos[:, :, None]),
+        world.pos[:, :n],
+        _flat(batch.cached("landmarks", lambda: batch.relative(slice(n, None), slice(0, n)))),
+        _flat(batch.cached("others", batch.others_relative)),
     ]
 
 
@@ -71,31 +66,32 @@ class SimpleSpreadBatch(MPEBatch):
 
     def setup(self, mpe_world: Any) -> None:
         n = self.n_agents
-        self._others = _others(n)
         self._local_ratio = float(self.reference._mpe2.local_ratio)
         self._terminate = bool(self.reference._mpe2.scenario.terminate_on_success)
         size = self.world.size[:n]
-        self._reach = size[:, None] + size[None, :]
-        self._not_self = ~np.eye(n, dtype=bool)
+        self._reach = size[self._others] + size[:, None]  # (n, n - 1), mpe2's other.size + agent.size
 
     def _landmark_distances(self) -> np.ndarray:
         """``(n_envs, n_agents, n_landmarks)``."""
         n = self.n_agents
-        return self.distances(self.world.pos[:, :n, None] - self.world.pos[:, None, n:])
+        return self.cached(
+            "landmark_distances",
+            lambda: self.distances(self.cached("landmarks", lambda: self.relative(slice(n, None), slice(0, n)))),
+        )
 
     def _agent_collisions(self) -> np.ndarray:
-        """``(n_envs, n, n)`` bool: distinct agents in contact (mpe2's ``is_collision``)."""
-        n = self.n_agents
-        distances = self.distances(self.world.pos[:, :n, None] - self.world.pos[:, None, :n])
-        return (distances < self._reach) & self._not_self
+        """``(n_envs, n, n - 1)`` bool: each agent's contacts with the others (mpe2's ``is_collision``)."""
+        return self.cached(
+            "collisions", lambda: self.distances(self.cached("others", self.others_relative)) < self._reach
+        )
 
     def observe(self) -> np.ndarray:
-        parts = [*_own_and_relative(self), _flat(self.world.comm[:, self._others])]
+        parts = [*_own_and_relative(self), _flat(np.take(self.world.comm, self._others, axis=1))]
         return self._padded([(slice(None), parts)])
 
     def rewards(self) -> np.ndarray:
         global_reward = -_closest(self._landmark_distances(), axis=1).sum(axis=1)
-        local = -self._agent_collisions().sum(axis=2).astype(np.float64)
+        local = -np.count_nonzero(self._agent_collisions(), axis=2).astype(np.float64)
         return global_reward[:, None] * (1 - self._local_ratio) + local * self._local_ratio
 
     def measure(self) -> dict[str, np.ndarray]:
@@ -103,7 +99,7 @@ class SimpleSpreadBatch(MPEBatch):
         return {
             "landmark_distance": closest.sum(axis=1),
             "occupied_landmarks": np.count_nonzero(closest < simple_spread_v0.CAPTURE_RADIUS, axis=1).astype(float),
-            "collisions_step": (self._agent_collisions().sum(axis=(1, 2)) // 2).astype(float),
+            "collisions_step": (np.count_nonzero(self._agent_collisions(), axis=(1, 2)) // 2).astype(float),
         }
 
     def is_terminal(self) -> np.ndarray:
@@ -129,7 +125,6 @@ class SimpleTagBatch(MPEBatch):
         self._terminate = bool(self.reference._mpe2.scenario.terminate_on_success)
         size = self.world.size
         self._reach = size[self._prey, None] + size[None, self._adversaries]
-        self._others = _others(self.n_agents)
         # The velocities each agent sees: the other agents' that are prey (mpe2's other_vel).
         self._roles = [
             (role, np.array([[j for j in self._others[i] if not adversary[j]] for i in role], dtype=np.intp))
@@ -139,14 +134,20 @@ class SimpleTagBatch(MPEBatch):
 
     def _touches(self) -> np.ndarray:
         """``(n_envs, n_prey, n_adversaries)`` bool: which prey a predator touches."""
-        pos = self.world.pos
-        distances = self.distances(pos[:, self._prey, None] - pos[:, None, self._adversaries])
-        return distances < self._reach
+
+        def touches() -> np.ndarray:
+            z = self.world.zpos
+            return self.distances(z[:, self._prey, None] - z[:, None, self._adversaries]) < self._reach
+
+        return self.cached("touches", touches)
 
     def observe(self) -> np.ndarray:
         world, common = self.world, _own_and_relative(self)
         return self._padded(
-            [(role, [part[:, role] for part in common] + [_flat(world.vel[:, seen])]) for role, seen in self._roles]
+            [
+                (role, [part[:, role] for part in common] + [_flat(np.take(world.vel, seen, axis=1))])
+                for role, seen in self._roles
+            ]
         )
 
     def rewards(self) -> np.ndarray:
@@ -226,7 +227,6 @@ class _GoalLandmarkBatch(MPEBatch):
         adversary = np.array([agent.adversary for agent in mpe_world.agents])
         self._adversaries, self._good = np.flatnonzero(adversary), np.flatnonzero(~adversary)
         self._landmarks = np.arange(self.n_agents, self.world.n_entities)
-        self._others = _others(self.n_agents)
         self._goal = np.zeros(self.n_envs, dtype=np.intp)
 
     def place_goals(self, worlds: np.ndarray) -> None:
@@ -234,12 +234,11 @@ class _GoalLandmarkBatch(MPEBatch):
 
     def _goal_distances(self) -> np.ndarray:
         """``(n_envs, n_agents)``: each agent's distance to the goal landmark."""
-        pos = self.world.pos
-        return self.distances(pos[:, : self.n_agents] - pos[np.arange(self.n_envs), self._goal][:, None])
+        z = self.world.zpos
+        return self.distances(z[:, : self.n_agents] - z[np.arange(self.n_envs), self._goal][:, None])
 
     def _other_positions(self) -> np.ndarray:
-        pos = self.world.pos[:, : self.n_agents]
-        return _flat(pos[:, self._others] - pos[:, :, None])
+        return _flat(self.others_relative())
 
 
 class SimplePushBatch(_GoalLandmarkBatch):
@@ -333,8 +332,7 @@ class SimpleAdversaryBatch(_GoalLandmarkBatch):
         good_distance = distances[:, self._good].min(axis=1)
         adversary_distance = distances[:, self._adversaries].min(axis=1)
         reach = self._reach[self._goal - self.n_agents]
-        pos = self.world.pos
-        to_landmarks = self.distances(pos[:, self._good, None] - pos[:, None, self._landmarks]).min(axis=1)
+        to_landmarks = self.distances(self.relative(self._landmarks, self._good)).min(axis=1)
         return {
             "good_target_distance": good_distance,
             "adversary_target_distance": adversary_distance,

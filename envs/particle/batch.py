@@ -33,6 +33,8 @@ from sb3_maddpg.envs.particle.actions import DEFAULT_SENSITIVITY
 from sb3_maddpg.envs.particle.world import ParticleWorld
 
 _per_entity = ParticleWorld._per_entity
+#: Pairs whose scaled gap -(d - d_min) / k is below this push with less than 1e-18 (softplus(-40) is 4e-18).
+_FAR = -40.0
 
 
 def _index_or_slice(mask: np.ndarray) -> slice | np.ndarray:
@@ -116,6 +118,9 @@ class BatchedParticleWorld:
         self.pos = np.zeros((self.n_envs, n, self.dim_p))
         self.vel = np.zeros((self.n_envs, n, self.dim_p))
         self.comm = np.zeros((self.n_envs, self.n_agents, self.dim_c))
+        #: The positions as complex numbers x + iy, a view of ``pos`` (which is only ever written in place):
+        #: relative positions are one complex subtraction, much faster than on a trailing axis of 2.
+        self.zpos = self.pos.view(np.complex128)[..., 0]
         self._build_contact_tables()
         self._moving = _index_or_slice(self.movable)
         self._any_moving = bool(self.movable.any())
@@ -168,11 +173,25 @@ class BatchedParticleWorld:
     # -- stepping -------------------------------------------------------------------------
     def contact_forces(self) -> np.ndarray:
         """The soft contact force of every colliding pair ``(a, b)`` on ``a``, ``(n_envs, n_pairs, 2)``."""
-        delta = self.pos[:, self._pair_a] - self.pos[:, self._pair_b]
-        dist = np.sqrt(np.square(delta[..., 0]) + np.square(delta[..., 1]))
+        z = self.zpos
+        delta = np.take(z, self._pair_a, axis=1) - np.take(z, self._pair_b, axis=1)
+        dist = np.sqrt(np.square(delta.real) + np.square(delta.imag))
         k = self.contact_margin
-        penetration = np.logaddexp(0, -(dist - self._dist_min) / k) * k
-        return self.contact_force * delta / dist[..., None] * penetration[..., None]
+        x = -(dist - self._dist_min) / k
+        # logaddexp(0, x) = log1p(exp(x)) is below 4e-18 once x < -40 (apart by more than 40 margins): a
+        # force under 1e-18 that mpe2 adds and that no state of ours would show. numpy's logaddexp is slow
+        # (and exp of such x runs into subnormals), so it runs on the near pairs only; the far ones add 0.
+        softplus = np.zeros_like(x)
+        near = np.flatnonzero(x > _FAR)
+        if near.size:
+            softplus.reshape(-1)[near] = np.logaddexp(0, x.reshape(-1)[near])
+        penetration = softplus * k
+        return (
+            self.contact_force
+            * delta.view(np.float64).reshape(*delta.shape, 2)
+            / dist[..., None]
+            * penetration[..., None]
+        )
 
     def step(self, u: np.ndarray, c: np.ndarray | None = None) -> None:
         """Advance every world by one time step.
@@ -208,7 +227,7 @@ class BatchedParticleWorld:
         )
         # (n_envs, depth, n, 2), reduced over depth: numpy adds the slices one after another,
         # so each entity's forces are summed in mpe2's order.
-        return np.add.reduce(table[:, self._gather], axis=1)
+        return np.add.reduce(np.take(table, self._gather, axis=1), axis=1)
 
     def _cap_speed(self) -> None:
         capped = self._capped

@@ -53,7 +53,8 @@ def _assert_info_equal(info: dict, expected: dict) -> None:
     for key, value in expected.items():
         if key == "episode":
             assert info[key]["l"] == value["l"]
-            assert info[key]["r"] == pytest.approx(value["r"], abs=VALUE_TOL)
+            # The batch adds float32 rewards, Monitor Python floats: a return of -500 differs in its 8th digit.
+            assert info[key]["r"] == pytest.approx(value["r"], rel=1e-6, abs=VALUE_TOL)
         elif key == "metrics":
             assert info[key].keys() == value.keys()
             for name, number in value.items():
