@@ -136,3 +136,23 @@ def test_zoo_train_with_n_envs_uses_the_batch_and_writes_monitor_csv(tmp_path, m
     (run,) = (tmp_path / "maddpg").glob("sb3_maddpg-SimpleSpread-v0_*")
     results = load_results(str(run))
     assert len(results) == 16 * 2 and set(results["l"]) == {25}
+
+
+def test_noise_drawn_in_one_call_trains_bit_for_bit_as_sb3s_per_env_noise():
+    from stable_baselines3.common.noise import NormalActionNoise, VectorizedActionNoise
+
+    from sb3_maddpg.common.noise import BatchedNormalActionNoise
+
+    def train(per_env: bool) -> tuple[list[th.Tensor], type]:
+        venv = make_vec_env(SPREAD, n_envs=4, seed=2)
+        shape = venv.action_space.shape
+        noise = NormalActionNoise(np.zeros(shape, np.float32), 0.1 * np.ones(shape, np.float32))
+        model = MADDPG("MlpPolicy", venv, seed=3, action_noise=VectorizedActionNoise(noise, 4) if per_env else noise,
+                       train_freq=2, **SMALL).learn(400)  # fmt: skip
+        return [p.detach().clone() for p in model.policy.parameters()], type(model.action_noise)
+
+    batched, batched_type = train(per_env=False)
+    sb3, sb3_type = train(per_env=True)
+    assert batched_type is BatchedNormalActionNoise and sb3_type is VectorizedActionNoise
+    for first, second in zip(batched, sb3, strict=True):
+        assert th.equal(first, second)

@@ -22,6 +22,7 @@ from sb3_maddpg.common.batched import clip_grad_norm_per_member
 from sb3_maddpg.common.buffers import MultiAgentReplayBuffer
 from sb3_maddpg.common.ensembles import as_sub_policy_indices, draw_sub_policies, team_index
 from sb3_maddpg.common.gumbel import check_estimator
+from sb3_maddpg.common.noise import vectorized_action_noise
 from sb3_maddpg.common.persistence import check_agent_spec, read_saved_data, write_atomically
 from sb3_maddpg.common.schedules import make_schedule
 from sb3_maddpg.envs.joint_env import AgentSpec
@@ -400,6 +401,8 @@ class MADDPG(OffPolicyAlgorithm):
                 optimize_memory_usage=self.optimize_memory_usage,
                 **self.replay_buffer_kwargs,
             )
+        if self.action_noise is not None and self.env is not None:  # before SB3 wraps it, one call per env
+            self.action_noise = vectorized_action_noise(self.action_noise, self.env.num_envs)
         result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
         rollout = self._rollout_sub_policies
         if self.n_sub_policies > 1 and (reset_num_timesteps or rollout is None or len(rollout) != self.n_envs):
