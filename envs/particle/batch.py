@@ -126,8 +126,13 @@ class BatchedParticleWorld:
         self._any_moving = bool(self.movable.any())
         capped = self.movable & np.isfinite(self.max_speed)
         self._capped = _index_or_slice(capped) if capped.any() else None
-        self._moving_agents = _index_or_slice(self.movable[: self.n_agents])
+        self._moving_are_agents = self.movable[: self.n_agents].all() and not self.movable[self.n_agents :].any()
+        self._gather_moving = self._gather[:, self._moving]
+        if self._n_pairs:
+            self._table = np.zeros((self.n_envs, 2 * self._n_pairs + n + 1, self.dim_p))
         self._speaking = ~self.silent[:, None]
+        self._all_silent = bool(self.silent.all())
+        self._has_u_noise, self._has_c_noise = bool(np.any(self.u_noise)), bool(np.any(self.c_noise))
 
     @property
     def n_entities(self) -> int:
@@ -199,7 +204,7 @@ class BatchedParticleWorld:
         :param u: the agents' action forces ``(n_envs, n_agents, 2)``, already times their sensitivity
         :param c: the agents' messages ``(n_envs, n_agents, dim_c)`` (ignored for silent agents)
         """
-        if np.any(self.u_noise):
+        if self._has_u_noise:
             u = u + self.rng.standard_normal(u.shape) * self.u_noise[:, None]
         if self._any_moving:
             force = self._forces(u)
@@ -207,27 +212,31 @@ class BatchedParticleWorld:
             vel = self.vel[:, moving]
             self.pos[:, moving] = self.pos[:, moving] + vel * self.dt
             vel = vel * (1 - self.damping)
-            vel += (force[:, moving] / self.mass[moving, None]) * self.dt
+            vel += (force / self.mass[moving, None]) * self.dt
             self.vel[:, moving] = vel
             if self._capped is not None:
                 self._cap_speed()
-        if self.dim_c:
+        if self.dim_c and not self._all_silent:
             self._communicate(c)
 
     def _forces(self, u: np.ndarray) -> np.ndarray:
-        n = self.n_entities
+        """The total force on each movable entity, ``(n_envs, n_movable, 2)``."""
         if self._n_pairs == 0:
-            if self.n_landmarks == 0:
+            if self._moving_are_agents:
                 return u
-            return np.concatenate([u, np.zeros((self.n_envs, self.n_landmarks, self.dim_p))], axis=1)
+            full = np.zeros_like(self.pos)
+            full[:, : self.n_agents] = u
+            return full[:, self._moving]
+        pairs, n_agents = self._n_pairs, self.n_agents
         pair = self.contact_forces()
-        table = np.concatenate(
-            [pair, -pair, u, np.zeros((self.n_envs, n - self.n_agents + 1, self.dim_p))],
-            axis=1,
-        )
-        # (n_envs, depth, n, 2), reduced over depth: numpy adds the slices one after another,
+        # The forces to add up, in a table whose zero columns (landmarks' action forces, the padding) stay zero.
+        table = self._table
+        table[:, :pairs] = pair
+        np.negative(pair, out=table[:, pairs : 2 * pairs])
+        table[:, 2 * pairs : 2 * pairs + n_agents] = u
+        # (n_envs, depth, n_movable, 2), reduced over depth: numpy adds the slices one after another,
         # so each entity's forces are summed in mpe2's order.
-        return np.add.reduce(np.take(table, self._gather, axis=1), axis=1)
+        return np.add.reduce(np.take(table, self._gather_moving, axis=1), axis=1)
 
     def _cap_speed(self) -> None:
         capped = self._capped
@@ -242,7 +251,7 @@ class BatchedParticleWorld:
     def _communicate(self, c: np.ndarray | None) -> None:
         if c is None:
             c = np.zeros_like(self.comm)
-        if np.any(self.c_noise):
+        if self._has_c_noise:
             c = c + self.rng.standard_normal(c.shape) * self.c_noise[:, None]
         self.comm = np.where(self._speaking, c, 0.0)
 
