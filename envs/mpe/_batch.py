@@ -186,9 +186,9 @@ class MPEBatch:
         """The current state's metrics of every world, ``(n_envs,)`` each."""
         raise NotImplementedError
 
-    def is_terminal(self) -> np.ndarray:
-        """Which worlds end early on success, ``(n_envs,)`` bool (mpe2's ``is_terminal``)."""
-        return np.zeros(self.n_envs, dtype=bool)
+    def is_terminal(self) -> np.ndarray | None:
+        """Which worlds end early on success, ``(n_envs,)`` bool (mpe2's ``is_terminal``); ``None``: none can."""
+        return None
 
     # -- geometry helpers -------------------------------------------------------------------
     @staticmethod
@@ -268,6 +268,7 @@ class MPEBatch:
         world = self.world
         self._sensitivity = sensitivities(mpe_world)[:, None]
         self._agent_movable = world.movable[: self.n_agents]
+        self._all_agents_move = bool(self._agent_movable.all())
         self._act_dims = np.array(self.agent_spec.act_dims)
         agents = np.arange(self.n_agents)
         if not self.agent_spec.discrete:
@@ -295,9 +296,10 @@ class MPEBatch:
             if bad.any():
                 self._raise_bad(bad, f"is out of range (agents' action counts {self._act_dims.tolist()})")
             return actions
-        if not math.isfinite(float(actions.sum(dtype=np.float64))):
+        # One reduction: a NaN or inf anywhere makes the sum non-finite (then find the agent).
+        if not math.isfinite(actions.sum()) and not np.isfinite(actions).all():
             self._raise_bad(~np.isfinite(actions).all(axis=2), "is NaN or inf: actions must be finite")
-        return np.clip(actions, self._act_low, self._act_high).astype(np.float32)
+        return np.clip(actions, self._act_low, self._act_high).astype(np.float32, copy=False)
 
     def _raise_bad(self, bad: np.ndarray, problem: str) -> None:
         world, agent = (int(i) for i in np.argwhere(bad)[0][:2])
@@ -320,7 +322,8 @@ class MPEBatch:
         if self._agent_movable.any():
             # mpe2 subtracts in the actions' float32, then widens.
             u = (actions[..., 2:5:2] - actions[..., 1:4:2]).astype(np.float64) * self._sensitivity
-            u = np.where(moving, u, 0.0)
+            if not self._all_agents_move:
+                u = np.where(moving, u, 0.0)
         else:
             u = np.zeros((self.n_envs, self.n_agents, world.dim_p))
         if not world.dim_c:
@@ -344,8 +347,8 @@ class MPEBatch:
         rewards = self.rewards()
         truncated = self._steps >= self.max_cycles
         truncations = np.repeat(truncated[:, None], self.n_agents, axis=1)
-        terminal = self.is_terminal() & ~truncated
-        if terminal.any():
+        terminal = self.is_terminal()
+        if terminal is not None and (terminal := terminal & ~truncated).any():
             terminations = np.repeat(terminal[:, None], self.n_agents, axis=1)
         else:
             terminations = self._no_terminations.copy()

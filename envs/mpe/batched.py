@@ -102,7 +102,7 @@ class SimpleSpreadBatch(MPEBatch):
             "collisions_step": (np.count_nonzero(self._agent_collisions(), axis=(1, 2)) // 2).astype(float),
         }
 
-    def is_terminal(self) -> np.ndarray:
+    def is_terminal(self) -> np.ndarray | None:
         if not self._terminate:
             return super().is_terminal()
         closest = _closest(self._landmark_distances(), axis=1)
@@ -165,7 +165,7 @@ class SimpleTagBatch(MPEBatch):
     def measure(self) -> dict[str, np.ndarray]:
         return {"touches_step": self._touches().sum(axis=(1, 2)).astype(float)}
 
-    def is_terminal(self) -> np.ndarray:
+    def is_terminal(self) -> np.ndarray | None:
         if not self._terminate:
             return super().is_terminal()
         return self._touches().any(axis=2).all(axis=1)
