@@ -66,7 +66,7 @@ class BatchMetricTracker:
         return self._report(values)
 
     def _report(self, values: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        report = {key: np.asarray(value, dtype=np.float64) for key, value in values.items()}
+        report = dict(values)
         started = self._steps > 0
         for key, name in self.totals.items():
             report[name] = self._sums[key].copy()
@@ -299,7 +299,8 @@ class MPEBatch:
         # One reduction: a NaN or inf anywhere makes the sum non-finite (then find the agent).
         if not math.isfinite(actions.sum()) and not np.isfinite(actions).all():
             self._raise_bad(~np.isfinite(actions).all(axis=2), "is NaN or inf: actions must be finite")
-        return np.clip(actions, self._act_low, self._act_high).astype(np.float32, copy=False)
+        # np.clip's bounds, without its Python wrapper (a few microseconds a step).
+        return np.minimum(np.maximum(actions, self._act_low), self._act_high).astype(np.float32, copy=False)
 
     def _raise_bad(self, bad: np.ndarray, problem: str) -> None:
         world, agent = (int(i) for i in np.argwhere(bad)[0][:2])
