@@ -154,7 +154,6 @@ class MPEBatch:
         self._no_terminations = np.zeros((self.n_envs, self.n_agents), dtype=bool)
         self._obs = np.zeros((self.n_envs, *self.observation_space.shape), dtype=np.float32)
         self.tracker = BatchMetricTracker(self.tracker_class, self.n_envs)
-        self._env_cache: dict[int, Any] = {}
         self._cache: dict[str, Any] = {}
 
     @classmethod
@@ -390,7 +389,8 @@ class MPEBatch:
 
     @property
     def worlds(self) -> Sequence[Any]:
-        """One single env per world, made on first use, holding that world's state when read."""
+        """``worlds[i]``: the single env, loaded with world ``i``'s state when read (one env for all worlds:
+        a thousand worlds make no thousand mpe2 envs; what is set on it is set for every world)."""
         return _WorldEnvs(self)
 
     def render(self, index: int = 0) -> np.ndarray | None:
@@ -401,12 +401,10 @@ class MPEBatch:
 
     def close(self) -> None:
         self.reference.close()
-        for env in self._env_cache.values():
-            env.close()
 
 
 class _WorldEnvs(Sequence):
-    """``batch.worlds[i]``: a single env with world ``i``'s current state (for ``get_attr`` and ``env_method``)."""
+    """``batch.worlds[i]``: the reference single env holding world ``i``'s state (``get_attr``, ``env_method``)."""
 
     def __init__(self, batch: MPEBatch) -> None:
         self._batch = batch
@@ -418,12 +416,4 @@ class _WorldEnvs(Sequence):
         batch = self._batch
         if not 0 <= index < batch.n_envs:
             raise IndexError(f"world {index} out of range ({batch.n_envs} worlds)")
-        if index not in batch._env_cache:
-            reference = batch.reference
-            batch._env_cache[index] = type(reference)(
-                max_cycles=batch.max_cycles,
-                continuous_actions=batch.continuous_actions,
-                render_mode=batch.render_mode,
-                **batch.reference_kwargs,
-            )
-        return batch.load_into(batch._env_cache[index], index)
+        return batch.load_into(batch.reference, index)
