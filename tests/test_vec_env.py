@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
 from conftest import SPREAD
 from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.monitor import load_results
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from sb3_maddpg import IDDPG, MADDPG, make_vec_env
@@ -77,11 +79,80 @@ def test_same_seed_same_model():
         assert th.equal(first, second)
 
 
-def test_other_envs_fall_back_to_sb3_make_vec_env():
-    venv = make_vec_env(SPREAD, n_envs=2, seed=0)
+def test_mpe_ids_get_the_batched_form():
+    venv = make_vec_env(SPREAD, n_envs=64, seed=0)
+    assert isinstance(venv, BatchedVecEnv) and venv.num_envs == 64
+    assert venv.reset().shape == (64, *venv.observation_space.shape)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"env_kwargs": {"num_agent_neighbors": 1}},  # an mpe2 option the batch does not implement
+        {"wrapper_class": gym.wrappers.RecordEpisodeStatistics},
+        {"vec_env_cls": DummyVecEnv, "env_kwargs": {"curriculum": True}},
+    ],
+)
+def test_what_the_batch_cannot_do_falls_back_to_sb3_make_vec_env(kwargs):
+    venv = make_vec_env(SPREAD, n_envs=2, seed=0, **kwargs)
     assert isinstance(venv, DummyVecEnv) and venv.num_envs == 2
+
+
+def test_monitor_csv_and_info_keywords(tmp_path):
+    venv = make_vec_env(
+        SPREAD, n_envs=3, seed=0, monitor_dir=str(tmp_path), monitor_kwargs={"info_keywords": ("metrics",)}
+    )
+    venv.reset()
+    for _ in range(50):  # two 25-step episodes per world
+        _, _, dones, infos = venv.step(np.full((3, *venv.action_space.shape), 0.5, dtype=np.float32))
+    assert dones.all() and "metrics" in infos[0]["episode"]
+    venv.close()
+    results = load_results(str(tmp_path))
+    assert len(results) == 6 and set(results["l"]) == {25} and "metrics" in results.columns
+    assert (results["t"] >= 0).all()
 
 
 def test_bad_team_reward_is_explained():
     with pytest.raises(ValueError, match="team_reward must be one of"):
         BatchedVecEnv(batched_env(2), team_reward="max")
+
+
+def test_zoo_train_with_n_envs_uses_the_batch_and_writes_monitor_csv(tmp_path, monkeypatch):
+    from sb3_maddpg.common import vec_env as vec_env_module
+    from sb3_maddpg.zoo import cli
+
+    made = []
+    original = vec_env_module.make_vec_env
+
+    def spy(*args, **kwargs):
+        made.append(original(*args, **kwargs))
+        return made[-1]
+
+    monkeypatch.setattr(vec_env_module, "make_vec_env", spy)
+    params = ["n_envs:16", "learning_starts:50", "batch_size:32", "buffer_size:2000", "train_freq:6"]
+    cli.main(["train", "--algo", "maddpg", "--env", SPREAD, "-f", str(tmp_path), "-n", "800", "--seed", "0",
+              "--eval-freq", "-1", "-params", *params])  # fmt: skip
+    assert made and isinstance(made[0], BatchedVecEnv) and made[0].num_envs == 16
+    (run,) = (tmp_path / "maddpg").glob("sb3_maddpg-SimpleSpread-v0_*")
+    results = load_results(str(run))
+    assert len(results) == 16 * 2 and set(results["l"]) == {25}
+
+
+def test_noise_drawn_in_one_call_trains_bit_for_bit_as_sb3s_per_env_noise():
+    from stable_baselines3.common.noise import NormalActionNoise, VectorizedActionNoise
+
+    from sb3_maddpg.common.noise import BatchedNormalActionNoise
+
+    def train(per_env: bool) -> tuple[list[th.Tensor], type]:
+        venv = make_vec_env(SPREAD, n_envs=4, seed=2)
+        shape = venv.action_space.shape
+        noise = NormalActionNoise(np.zeros(shape, np.float32), 0.1 * np.ones(shape, np.float32))
+        model = MADDPG("MlpPolicy", venv, seed=3, action_noise=VectorizedActionNoise(noise, 4) if per_env else noise,
+                       train_freq=2, **SMALL).learn(400)  # fmt: skip
+        return [p.detach().clone() for p in model.policy.parameters()], type(model.action_noise)
+
+    batched, batched_type = train(per_env=False)
+    sb3, sb3_type = train(per_env=True)
+    assert batched_type is BatchedNormalActionNoise and sb3_type is VectorizedActionNoise
+    for first, second in zip(batched, sb3, strict=True):
+        assert th.equal(first, second)
