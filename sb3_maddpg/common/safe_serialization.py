@@ -78,13 +78,15 @@ def _register_defaults() -> None:
     from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
     from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
 
+    from sb3_maddpg.common.noise import BatchedNormalActionNoise
     from sb3_maddpg.common.schedules import ExponentialSchedule
 
     for cls in (ReplayBuffer, DictReplayBuffer, TrainFreq, TrainFrequencyUnit, th.device):
         register_safe_class(cls)
     for cls in (utils.ConstantSchedule, utils.LinearSchedule, utils.FloatSchedule, ExponentialSchedule):
         register_safe_class(cls, restore_state=True)
-    for cls in (noise.NormalActionNoise, noise.OrnsteinUhlenbeckActionNoise, noise.VectorizedActionNoise):
+    noises = (noise.NormalActionNoise, noise.OrnsteinUhlenbeckActionNoise, noise.VectorizedActionNoise)
+    for cls in (*noises, BatchedNormalActionNoise):
         register_safe_class(cls, restore_state=True)
     for module in (th.nn.modules.activation, th.optim):
         for value in vars(module).values():

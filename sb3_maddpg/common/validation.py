@@ -185,7 +185,8 @@ def check_action_noise(action_noise: Any, gaussian_exploration: bool, action_spa
             "discrete and simplex actions (policy_kwargs=dict(simplex_actions=True)) explore by Gumbel sampling, "
             "and an action noise would be ignored or would leave the probability simplex: use action_noise=None",
         )
-    mean = getattr(action_noise, "_mu", None)
+    # A model trained on n envs keeps SB3's per-env wrapper (VectorizedActionNoise): check the noise of one env.
+    mean = getattr(getattr(action_noise, "base_noise", action_noise), "_mu", None)
     if mean is not None:
         try:
             fits = np.broadcast_shapes(np.shape(mean), action_space.shape) == action_space.shape
