@@ -37,6 +37,7 @@ to ``train``/``enjoy``) to change it.
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import pathlib
 import runpy
@@ -50,6 +51,8 @@ COMMANDS = ("train", "enjoy", "record_video", "plot_train", "plot_from_file", "a
 THREADS_ENV_VAR = "SB3_MADDPG_NUM_THREADS"
 DEFAULT_ALGO = "maddpg"
 DEFAULT_LOG_FOLDER = "logs"
+#: What each command imports from the ``zoo`` extra (rl-zoo3 itself imports optuna in every command).
+ZOO_EXTRA_MODULES = {"record_video": ("moviepy",), "all_plots": ("pandas", "seaborn", "scipy")}
 
 USAGE = f"""usage: sb3-maddpg {{{",".join(COMMANDS)}}} [options]
 
@@ -252,6 +255,17 @@ def _set_threads() -> None:
         th.set_num_threads(threads)
 
 
+def require_zoo_extra(command: str) -> None:
+    """Stop with the install command when a module of the ``zoo`` extra that ``command`` needs is missing."""
+    needed = ("rl_zoo3", "optuna", *ZOO_EXTRA_MODULES.get(command, ()))
+    missing = [name for name in needed if importlib.util.find_spec(name) is None]
+    if missing:
+        raise SystemExit(
+            f"sb3-maddpg {command} needs the zoo extra ({', '.join(missing)} not installed): "
+            'pip install -e ".[zoo]" from a clone of sb3-maddpg (or pip install rl_zoo3 optuna tensorboard).'
+        )
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     """Run ``sb3-maddpg <command> [options]`` (``argv`` defaults to ``sys.argv[1:]``)."""
     args = list(sys.argv[1:] if argv is None else argv)
@@ -261,6 +275,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     command, args = args[0], args[1:]
     if command not in COMMANDS:
         raise SystemExit(f"sb3-maddpg: unknown command {command!r}; choose one of {', '.join(COMMANDS)}.")
+    require_zoo_extra(command)
 
     import sb3_maddpg  # noqa: F401  (registers the env ids, here and in forkserver workers)
     from sb3_maddpg.zoo.registration import register
