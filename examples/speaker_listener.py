@@ -51,18 +51,19 @@ def train(algo: type[MADDPG], args: argparse.Namespace) -> tuple[MADDPG, list[di
     curve = MetricsEvalCallback(make_env, eval_freq=max(args.timesteps // 10, 1), n_episodes=20)
     model = algo("MlpPolicy", make_env(), seed=args.seed, **FAST_HYPERPARAMS)
     start = time.process_time()
-    model.learn(args.timesteps, callback=curve, progress_bar=False)
+    model.learn(args.timesteps, callback=curve, progress_bar=True)
     return model, curve.history, time.process_time() - start
 
 
-def plot(curves: dict[str, list[dict]], random_distance: float, path: pathlib.Path) -> None:
+def plot(curves: dict[str, list[dict]], random: dict[str, float], path: pathlib.Path) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     for name, history in curves.items():
         steps = [h["timesteps"] for h in history]
-        axes[0].plot(steps, [h["target_reached"] for h in history], marker="o", label=name)
+        axes[0].plot(steps, [h["target_nearest"] for h in history], marker="o", label=name)
         axes[1].plot(steps, [h["target_distance"] for h in history], marker="o", label=name)
-    axes[1].axhline(random_distance, color="grey", ls="--", label="random")
-    axes[0].set(xlabel="env steps", ylabel="listener reaches target (last step)", ylim=(-0.02, 1.02))
+    axes[0].axhline(random["target_nearest"], color="grey", ls="--", label="random")
+    axes[1].axhline(random["target_distance"], color="grey", ls="--", label="random")
+    axes[0].set(xlabel="env steps", ylabel="target is the nearest landmark (last step)", ylim=(-0.02, 1.02))
     axes[1].set(xlabel="env steps", ylabel="distance to target (last step)")
     for ax in axes:
         ax.grid(alpha=0.3)
@@ -112,7 +113,7 @@ def main() -> None:
             f"{summary['target_distance']:>13.3f} "
             f"{summary['return']:>12.2f} {cpu:>7}"
         )
-    plot(curves, results["random"]["target_distance"], args.out / "learning_curve.png")
+    plot(curves, results["random"], args.out / "learning_curve.png")
     record_episode(maddpg, args, args.out / "maddpg_episode.gif")
     (args.out / "results.json").write_text(json.dumps({"results": results, "curves": curves}, indent=2))
     print(f"\nWrote {args.out / 'learning_curve.png'}, {args.out / 'maddpg_episode.gif'} and results.json")

@@ -1,12 +1,127 @@
-"""The Sphinx documentation builds without a warning (broken references, bad reST, bad docstrings)."""
+"""The documentation: Sphinx builds it without a warning, and every code block of README.md and docs/ runs.
 
+The code blocks are found and run with Sybil, one test per document, in a fresh working directory:
+
+- ``python`` blocks run as written, in one namespace per document (a block sees the names of
+  the blocks before it);
+- ``bash`` blocks run in ``bash -e`` with this environment's scripts (``sb3-maddpg``) on the
+  PATH. Training budgets written for a real run are shrunk so that the commands run in seconds
+  (``-n``, ``--n-trials``, ``--eval-freq``, ... above the values in ``SHRUNK_OPTIONS`` are
+  lowered to them): the command lines, options and file layout are what is tested;
+- a block preceded by ``.. skip: next "reason"`` (reST) or ``<!-- skip: next "reason" -->``
+  (Markdown) is skipped with that reason: installing packages, servers, hardware.
+
+Documents whose blocks train for more than a few seconds are marked slow.
+"""
+
+from __future__ import annotations
+
+import os
 import pathlib
+import re
 import subprocess
 import sys
+import unittest
 
 import pytest
 
-DOCS = pathlib.Path(__file__).resolve().parents[1] / "docs"
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+
+#: Options whose values set a run's length, and the most a documentation test runs.
+SHRUNK_OPTIONS = {
+    "-n": 1000,
+    "--n-timesteps": 1000,
+    "--n-trials": 2,
+    "--n-evaluations": 2,
+    "--eval-episodes": 5,
+    "--eval-freq": 500,
+    "--save-freq": 500,
+    "--load-checkpoint": 500,
+    "--max-total-trials": 2,
+}
+#: Documents whose blocks train for longer than a fast test should (CPU minutes in all).
+SLOW_DOCUMENTS = {
+    "README.md",
+    "docs/index.rst",
+    "docs/quickstart.rst",
+    "docs/zoo.rst",
+    "docs/extensions.rst",
+    "docs/hyperparameters.rst",
+    "docs/algorithms/maddpg.rst",
+    "docs/algorithms/iddpg.rst",
+    "docs/envs/rover.rst",
+    "docs/envs/drawing.rst",
+}
+
+
+def shrink_budgets(command: str) -> str:
+    """``command`` with each option of ``SHRUNK_OPTIONS`` lowered to its test value."""
+
+    def lower(match: re.Match) -> str:
+        option, value = match.group(1), int(match.group(2))
+        return f"{option} {min(value, SHRUNK_OPTIONS[option])}"
+
+    options = "|".join(re.escape(option) for option in sorted(SHRUNK_OPTIONS, key=len, reverse=True))
+    return re.sub(rf"(?<![\w-])({options})[ =](\d+)\b", lower, command)
+
+
+def run_shell(example) -> None:
+    command = shrink_budgets(example.parsed)
+    env = dict(os.environ, PATH=f"{pathlib.Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
+    env.setdefault("MPLBACKEND", "Agg")
+    result = subprocess.run(
+        ["bash", "-e", "-c", command], capture_output=True, text=True, env=env, timeout=900, check=False
+    )
+    if result.returncode != 0:
+        raise AssertionError(
+            f"{command}\nexited with {result.returncode}:\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}"
+        )
+
+
+def documents() -> list[str]:
+    paths = [ROOT / "README.md", *sorted(DOCS.rglob("*.rst"))]
+    return [str(path.relative_to(ROOT)) for path in paths if "_build" not in path.parts]
+
+
+def parse(path: pathlib.Path):
+    if path.suffix == ".md":
+        from sybil.parsers.markdown import CodeBlockParser, PythonCodeBlockParser, SkipParser
+    else:
+        from sybil.parsers.rest import CodeBlockParser, PythonCodeBlockParser, SkipParser
+    from sybil import Sybil
+
+    parsers = [SkipParser(), PythonCodeBlockParser(), CodeBlockParser(language="bash", evaluator=run_shell)]
+    return Sybil(parsers, path=str(path.parent)).parse(path)
+
+
+def test_budgets_are_shrunk_only_where_they_are_larger():
+    assert shrink_budgets("sb3-maddpg train -n 500000 --n-trials 50 --seed 3 -f logs") == (
+        "sb3-maddpg train -n 1000 --n-trials 2 --seed 3 -f logs"
+    )
+    assert shrink_budgets("sb3-maddpg enjoy -n 100 --exp-id 1") == "sb3-maddpg enjoy -n 100 --exp-id 1"
+    assert shrink_budgets("a --eval-freq=10000 --max-total-trials 100") == "a --eval-freq 500 --max-total-trials 2"
+
+
+def test_every_document_is_covered():
+    assert "README.md" in documents() and "docs/quickstart.rst" in documents()
+    assert set(documents()) >= SLOW_DOCUMENTS, SLOW_DOCUMENTS - set(documents())
+
+
+@pytest.mark.parametrize(
+    "document",
+    [pytest.param(name, marks=[pytest.mark.slow] if name in SLOW_DOCUMENTS else []) for name in documents()],
+)
+def test_code_blocks_run(document, tmp_path, monkeypatch):
+    pytest.importorskip("sybil")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    parsed = parse(ROOT / document)
+    for example in parsed.examples():
+        try:
+            example.evaluate()
+        except unittest.SkipTest:  # a block after a skip directive
+            continue
 
 
 @pytest.mark.slow
