@@ -3,7 +3,8 @@
 The code blocks are found and run with Sybil, one test per document, in a fresh working directory:
 
 - ``python`` blocks run as written, in one namespace per document (a block sees the names of
-  the blocks before it);
+  the blocks before it) that starts with the names a page's snippets take for granted:
+  ``MADDPG``, ``IDDPG``, ``gym`` (Gymnasium), ``np`` and ``th`` (torch);
 - ``bash`` blocks run in ``bash -e`` with this environment's scripts (``sb3-maddpg``) on the
   PATH. Training budgets written for a real run are shrunk so that the commands run in seconds
   (``-n``, ``--n-trials``, ``--eval-freq``, ... above the values in ``SHRUNK_OPTIONS`` are
@@ -79,6 +80,16 @@ def run_shell(example) -> None:
         )
 
 
+def snippet_namespace() -> dict:
+    import gymnasium as gym
+    import numpy as np
+    import torch as th
+
+    from sb3_maddpg import IDDPG, MADDPG
+
+    return dict(gym=gym, np=np, th=th, MADDPG=MADDPG, IDDPG=IDDPG)
+
+
 def documents() -> list[str]:
     paths = [ROOT / "README.md", *sorted(DOCS.rglob("*.rst"))]
     return [str(path.relative_to(ROOT)) for path in paths if "_build" not in path.parts]
@@ -117,6 +128,7 @@ def test_code_blocks_run(document, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("MPLBACKEND", "Agg")
     parsed = parse(ROOT / document)
+    parsed.namespace.update(snippet_namespace())
     for example in parsed.examples():
         try:
             example.evaluate()
