@@ -5,6 +5,10 @@ The code blocks are found and run with Sybil, one test per document, in a fresh 
 - ``python`` blocks run as written, in one namespace per document (a block sees the names of
   the blocks before it) that starts with the names a page's snippets take for granted:
   ``MADDPG``, ``IDDPG``, ``gym`` (Gymnasium), ``np`` and ``th`` (torch);
+- ``learn(total_timesteps)`` trains at most ``DOC_TIMESTEPS`` steps, and the evaluation
+  callbacks it is given evaluate at least twice in them: the blocks' calls, arguments and
+  results' shapes are what is tested, not what a full budget learns (the learning tests and
+  the results pages are for that);
 - ``bash`` blocks run in ``bash -e`` with this environment's scripts (``sb3-maddpg``) on the
   PATH. Training budgets written for a real run are shrunk so that the commands run in seconds
   (``-n``, ``--n-trials``, ``--eval-freq``, ... above the values in ``SHRUNK_OPTIONS`` are
@@ -41,6 +45,8 @@ SHRUNK_OPTIONS = {
     "--load-checkpoint": 500,
     "--max-total-trials": 2,
 }
+#: The most env steps a ``learn`` call of a documentation block trains.
+DOC_TIMESTEPS = 2_000
 #: Documents whose blocks train for longer than a fast test should (CPU minutes in all).
 SLOW_DOCUMENTS = {
     "README.md",
@@ -65,6 +71,33 @@ def shrink_budgets(command: str) -> str:
 
     options = "|".join(re.escape(option) for option in sorted(SHRUNK_OPTIONS, key=len, reverse=True))
     return re.sub(rf"(?<![\w-])({options})[ =](\d+)\b", lower, command)
+
+
+def cap_learning(monkeypatch) -> None:
+    """``learn`` of SB3's algorithms trains at most ``DOC_TIMESTEPS`` steps; evaluation callbacks fire within them."""
+    import stable_baselines3  # noqa: F401  (every SB3 algorithm, so each learn is found)
+    from stable_baselines3.common.base_class import BaseAlgorithm
+    from stable_baselines3.common.callbacks import CallbackList
+
+    import sb3_maddpg  # noqa: F401
+
+    for cls in {BaseAlgorithm, *_subclasses(BaseAlgorithm)}:
+        if "learn" not in vars(cls):
+            continue
+        original = vars(cls)["learn"]
+
+        def learn(self, total_timesteps, *args, _original=original, **kwargs):
+            callbacks = kwargs.get("callback")
+            for callback in callbacks.callbacks if isinstance(callbacks, CallbackList) else [callbacks]:
+                if getattr(callback, "eval_freq", 0) > DOC_TIMESTEPS // 2:
+                    callback.eval_freq = DOC_TIMESTEPS // 2
+            return _original(self, min(int(total_timesteps), DOC_TIMESTEPS), *args, **kwargs)
+
+        monkeypatch.setattr(cls, "learn", learn)
+
+
+def _subclasses(cls: type) -> set[type]:
+    return {sub for direct in cls.__subclasses__() for sub in (direct, *_subclasses(direct))}
 
 
 def run_shell(example) -> None:
@@ -129,6 +162,7 @@ def test_code_blocks_run(document, tmp_path, monkeypatch):
     monkeypatch.setenv("MPLBACKEND", "Agg")
     parsed = parse(ROOT / document)
     parsed.namespace.update(snippet_namespace())
+    cap_learning(monkeypatch)
     for example in parsed.examples():
         try:
             example.evaluate()
