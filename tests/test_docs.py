@@ -54,11 +54,7 @@ SLOW_DOCUMENTS = {
     "docs/quickstart.rst",
     "docs/zoo.rst",
     "docs/extensions.rst",
-    "docs/hyperparameters.rst",
-    "docs/algorithms/maddpg.rst",
     "docs/algorithms/iddpg.rst",
-    "docs/envs/rover.rst",
-    "docs/envs/drawing.rst",
 }
 
 
@@ -70,7 +66,13 @@ def shrink_budgets(command: str) -> str:
         return f"{option} {min(value, SHRUNK_OPTIONS[option])}"
 
     options = "|".join(re.escape(option) for option in sorted(SHRUNK_OPTIONS, key=len, reverse=True))
-    return re.sub(rf"(?<![\w-])({options})[ =](\d+)\b", lower, command)
+    command = re.sub(rf"(?<![\w-])({options})[ =](\d+)\b", lower, command)
+    # A `train` without -n runs its YAML entry's budget: give it the test budget instead.
+    lines = command.replace("\\\n", " ").split("\n")
+    for i, line in enumerate(lines):
+        if re.search(r"\bsb3-maddpg train\b", line) and not re.search(r"(?<![\w-])-n[ =]\d", line):
+            lines[i] = re.sub(r"(\bsb3-maddpg train\b)", rf"\1 -n {SHRUNK_OPTIONS['-n']}", line)
+    return "\n".join(lines)
 
 
 def cap_learning(monkeypatch) -> None:
@@ -145,6 +147,8 @@ def test_budgets_are_shrunk_only_where_they_are_larger():
     )
     assert shrink_budgets("sb3-maddpg enjoy -n 100 --exp-id 1") == "sb3-maddpg enjoy -n 100 --exp-id 1"
     assert shrink_budgets("a --eval-freq=10000 --max-total-trials 100") == "a --eval-freq 500 --max-total-trials 2"
+    continued = "sb3-maddpg train --env E \\\n    --preset paper"
+    assert shrink_budgets(continued) == "sb3-maddpg train -n 1000 --env E      --preset paper"
 
 
 def test_every_document_is_covered():
