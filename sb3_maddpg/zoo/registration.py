@@ -145,7 +145,9 @@ def supported_rl_zoo3() -> str:
     for requirement in requirements:
         match = re.match(r"\s*rl[-_.]?zoo3\s*([^;]*)", requirement, re.IGNORECASE)
         if match and match.group(1).strip():
-            return match.group(1).strip()
+            # Lower bounds first (">=2.9.2,<2.10"): the metadata may list the clauses in any order.
+            clauses = [clause.strip() for clause in match.group(1).split(",") if clause.strip()]
+            return ",".join(sorted(clauses, key=lambda clause: not clause.startswith(">")))
     return "(see the zoo extra of setup.cfg)"
 
 
