@@ -301,8 +301,17 @@ def make_vec_env(
 
 
 def _zoo_make_vec_env(env_id: str, sb3_make: Callable[..., VecEnv], env_fn: Any, **kwargs: Any) -> VecEnv:
-    """rl-zoo3's ``make_vec_env(make_env, ...)`` call, answered with the batched form where there is one."""
-    batchable = kwargs.get("wrapper_class") is None and kwargs.get("vec_env_cls") in (None, DummyVecEnv)
+    """rl-zoo3's ``make_vec_env(make_env, ...)`` call, answered with the batched form where there is one.
+
+    One env stays SB3's single env: the batch gains nothing there, and a one-env command-line run
+    keeps the bits it had before batched envs existed (and resumes bit-identically, see
+    :class:`~sb3_maddpg.common.checkpoints.EpisodeRecorder`).
+    """
+    batchable = (
+        kwargs.get("n_envs", 1) > 1
+        and kwargs.get("wrapper_class") is None
+        and kwargs.get("vec_env_cls") in (None, DummyVecEnv)
+    )
     if batchable and batched_env_factory(env_id, kwargs.get("env_kwargs")) is not None:
         return make_vec_env(env_id, **kwargs)
     return sb3_make(env_fn, **kwargs)
