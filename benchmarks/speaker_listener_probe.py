@@ -56,9 +56,9 @@ def q_values(model, obs: np.ndarray, action: np.ndarray) -> np.ndarray:
     policy = model.policy
     with th.no_grad():
         observations = th.as_tensor(obs[None], dtype=th.float32)
-        context = policy.critic_context(policy.features(observations), None)
+        context = policy.critic.context(policy.features(observations), None)
         scaled = th.as_tensor(policy.scale_action(action)[None], dtype=th.float32)
-        return policy.q_values(model.critic, context, policy.buffer_actions(scaled))[0, :, 0].numpy()
+        return model.critic(context, policy.buffer_actions(scaled))[0, :, 0].numpy()
 
 
 def probe(model, episode_seed: int) -> None:

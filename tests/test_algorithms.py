@@ -33,12 +33,12 @@ def test_string_env_id_and_policy_classes():
 
 def test_one_module_holds_every_agent():
     model = MADDPG("MlpPolicy", SPREAD, **FAST)
-    first = model.policy.actor[0]
+    first = model.policy.actor.mu[0]
     assert first.weight.shape[0] == 3
     # Centralised critic: all observations (or the state) and all actions; IDDPG's: its own only.
-    critic_in = model.policy.critic[0].weight.shape[1]
+    critic_in = model.policy.critic.qf[0].weight.shape[1]
     assert critic_in == 3 * 18 + 3 * 5
-    local = IDDPG("MlpPolicy", SPREAD, **FAST).policy.critic[0].weight.shape[1]
+    local = IDDPG("MlpPolicy", SPREAD, **FAST).policy.critic.qf[0].weight.shape[1]
     assert local == 18 + 5
 
 
@@ -107,8 +107,8 @@ def test_actor_update_sees_own_action_in_own_slot_only():
     obs = th.randn(4, 3, 18)
     actions = th.zeros(4, 3, 5)
     own = th.ones(3, 4, 5, requires_grad=True)
-    context = policy.critic_context(obs, None)
-    q = policy.q_values(policy.critic, context, actions, own_actions=own)[0]
+    context = policy.critic.context(obs, None)
+    q = policy.critic(context, actions, own_actions=own)[0]
     q[1].sum().backward()
     # Critic 1's value depends on agent 1's own action only, not on the others' policy actions.
     assert own.grad[1].abs().sum() > 0 and own.grad[[0, 2]].abs().sum() == 0
@@ -123,8 +123,8 @@ def test_split_first_layer_matches_the_plain_critic(algo, n_critics):
     policy = algo("MlpPolicy", SPREAD, policy_kwargs=dict(n_critics=n_critics), **FAST).policy
     obs, actions = th.randn(7, 3, 18), th.rand(7, 3, 5) * 2 - 1
     own = (th.rand(3, 7, 5) * 2 - 1).requires_grad_(True)
-    context = policy.critic_context(obs, None)
-    fast = policy.q_values(policy.critic, context, actions, own_actions=own)
+    context = policy.critic.context(obs, None)
+    fast = policy.critic(context, actions, own_actions=own)
     (fast_grad,) = th.autograd.grad(fast.sum(), own)
     if policy.centralised_critic:
         joint = actions.unsqueeze(0).repeat(3, 1, 1, 1)
@@ -132,7 +132,7 @@ def test_split_first_layer_matches_the_plain_critic(algo, n_critics):
         inputs = th.cat([context, joint.flatten(2)], dim=-1)
     else:
         inputs = th.cat([context, own], dim=-1)
-    plain = policy.critic(inputs.repeat(n_critics, 1, 1)).view(n_critics, 3, 7)
+    plain = policy.critic.qf(inputs.repeat(n_critics, 1, 1)).view(n_critics, 3, 7)
     (plain_grad,) = th.autograd.grad(plain.sum(), own)
     assert fast.shape == (n_critics, 3, 7)
     assert th.allclose(fast, plain, atol=1e-5) and th.allclose(fast_grad, plain_grad, atol=1e-5)
@@ -145,12 +145,12 @@ def test_train_changes_every_agents_networks_and_tracks_targets():
     before = {k: v.clone() for k, v in model.policy.state_dict().items()}
     model.train(gradient_steps=5, batch_size=32)
     after = model.policy.state_dict()
-    for name in ("actor.0.weight", "critic.0.weight", "actor_target.0.weight", "critic_target.0.weight"):
+    for name in ("actor.mu.0.weight", "critic.qf.0.weight", "actor_target.mu.0.weight", "critic_target.qf.0.weight"):
         changed = (after[name] - before[name]).flatten(1).abs().sum(1)
         assert th.all(changed > 0), name  # every agent's slice moved
     # Polyak: the target moved by about tau of the gap.
-    gap = before["actor.0.weight"] - before["actor_target.0.weight"]
-    moved = after["actor_target.0.weight"] - before["actor_target.0.weight"]
+    gap = before["actor.mu.0.weight"] - before["actor_target.mu.0.weight"]
+    moved = after["actor_target.mu.0.weight"] - before["actor_target.mu.0.weight"]
     assert moved.abs().sum() < gap.abs().sum()
 
 
@@ -178,7 +178,7 @@ def test_heterogeneous_net_arch_and_branched_critic():
     model = MADDPG(
         "MlpPolicy", SPREAD, policy_kwargs=dict(net_arch=dict(pi=[32], qf=[16, 16]), critic_branch_size=8), **FAST
     )
-    assert model.policy.actor[0].weight.shape == (3, 18, 32)
+    assert model.policy.actor.mu[0].weight.shape == (3, 18, 32)
     model.learn(80)
 
 

@@ -21,12 +21,12 @@ FAST = dict(learning_starts=50, batch_size=32, buffer_size=2000, seed=0)
 
 def test_k_times_n_actors_are_one_batched_network():
     model = MADDPG("MlpPolicy", SPREAD, n_sub_policies=4, **FAST)
-    assert model.policy.actor[0].weight.shape == (4 * 3, 18, 64)
-    assert model.policy.critic[0].weight.shape[0] == 3  # one critic per agent, shared by its sub-policies
+    assert model.policy.actor.mu[0].weight.shape == (4 * 3, 18, 64)
+    assert model.policy.critic.qf[0].weight.shape[0] == 3  # one critic per agent, shared by its sub-policies
     features = th.randn(7, 3, 18)
-    all_outputs = model.actor(features.transpose(0, 1).repeat(4, 1, 1)).view(4, 3, 7, 5)
+    all_outputs = model.actor.mu(features.transpose(0, 1).repeat(4, 1, 1)).view(4, 3, 7, 5)
     indices = th.randint(4, (7, 3))
-    outputs = model.policy.actor_outputs(model.actor, features, indices)
+    outputs = model.actor(features, indices)
     assert outputs.shape == (3, 7, 5)
     for b in range(7):
         for i in range(3):
@@ -35,7 +35,7 @@ def test_k_times_n_actors_are_one_batched_network():
 
 def test_default_model_is_unchanged():
     model = MADDPG("MlpPolicy", SPREAD, **FAST)
-    assert model.policy.actor[0].weight.shape[0] == 3 and "n_sub_policies" not in model.policy_kwargs
+    assert model.policy.actor.mu[0].weight.shape[0] == 3 and "n_sub_policies" not in model.policy_kwargs
     assert model.replay_buffer.n_sub_policies == 1 and not hasattr(model.replay_buffer, "sub_policies")
 
 
@@ -93,9 +93,9 @@ def test_each_sub_policy_learns_only_from_its_own_rows():
     model = MADDPG("MlpPolicy", SPREAD, n_sub_policies=3, **{**FAST, "learning_starts": 200}).learn(100)
     buffer = model.replay_buffer
     buffer.sub_policies[: buffer.size()] = 1  # every stored transition acted with sub-policy 1
-    before = model.actor[0].weight.detach().clone().view(3, 3, 18, 64)
+    before = model.actor.mu[0].weight.detach().clone().view(3, 3, 18, 64)
     model.train(gradient_steps=3, batch_size=32)
-    after = model.actor[0].weight.detach().view(3, 3, 18, 64)
+    after = model.actor.mu[0].weight.detach().view(3, 3, 18, 64)
     moved = (after - before).flatten(2).abs().sum(-1)  # (K, N), member k * N + i
     assert th.all(moved[1] > 0) and th.all(moved[[0, 2]] == 0)
 
@@ -161,7 +161,7 @@ def test_save_load_round_trip(tmp_path, algo, continuous):
     model.save(tmp_path / "model")
     loaded = algo.load(tmp_path / "model", env=env)
     assert loaded.n_sub_policies == 2 and loaded.sub_policy_per_team
-    assert loaded.policy.actor[0].weight.shape[0] == 4
+    assert loaded.policy.actor.mu[0].weight.shape[0] == 4
     obs = np.stack([env.reset(seed=s)[0] for s in range(5)])
     for k in range(2):
         expected = model.predict(obs, deterministic=True, sub_policies=k)[0]

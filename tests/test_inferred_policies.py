@@ -21,17 +21,17 @@ def test_one_member_per_ordered_pair_of_agents():
     observers, others = opponent_models.agent_pairs(3)
     assert observers.tolist() == [0, 0, 1, 1, 2, 2] and others.tolist() == [1, 2, 0, 2, 0, 1]
     continuous = MADDPG("MlpPolicy", SPREAD, infer_policies=True, **FAST).policy
-    assert continuous.inferred[0].weight.shape == (6, 18, 64)
-    assert continuous.inferred[-1].weight.shape == (6, 64, 2 * 5)  # Gaussian mean and log-std
+    assert continuous.inferred.net[0].weight.shape == (6, 18, 64)
+    assert continuous.inferred.net[-1].weight.shape == (6, 64, 2 * 5)  # Gaussian mean and log-std
     discrete = MADDPG("MlpPolicy", gym.make(SPREAD, continuous_actions=False), infer_policies=True, **FAST)
-    assert discrete.policy.inferred[-1].weight.shape == (6, 64, 5)  # logits
+    assert discrete.policy.inferred.net[-1].weight.shape == (6, 64, 5)  # logits
     assert not hasattr(MADDPG("MlpPolicy", SPREAD, **FAST).policy, "inferred")
 
 
 def test_the_model_of_agent_j_reads_agent_js_observation():
     policy = MADDPG("MlpPolicy", SPREAD, infer_policies=True, **FAST).policy
     features = th.randn(4, 3, 18, requires_grad=True)
-    outputs = policy.inferred_outputs(policy.inferred, features)
+    outputs = policy.inferred(features)
     assert outputs.shape == (6, 4, 10)
     outputs[2].sum().backward()  # pair (1, 0): agent 1's model of agent 0
     assert features.grad[:, 0].abs().sum() > 0 and features.grad[:, 1:].abs().sum() == 0
@@ -65,13 +65,13 @@ def test_each_critic_sees_its_own_models_of_the_others():
     policy = MADDPG("MlpPolicy", SPREAD, infer_policies=True, **FAST).policy
     features = th.randn(4, 3, 18)
     own = th.full((4, 3, 5), 7.0)  # the agents' own (target) actions, out of the models' [-1, 1] range
-    joint = policy.inferred_joint_actions(policy.inferred, features, own, temperature=1.0, estimator="soft")
+    joint = policy.inferred.joint_actions(features, own, temperature=1.0, estimator="soft")
     assert joint.shape == (3, 4, 3, 5)
-    modelled = th.tanh(policy.inferred_outputs(policy.inferred, features)[..., :5])
+    modelled = th.tanh(policy.inferred(features)[..., :5])
     for pair, (i, j) in enumerate(zip([0, 0, 1, 1, 2, 2], [1, 2, 0, 2, 0, 1], strict=True)):
         assert th.all(joint[i, :, i] == 7.0)  # critic i keeps its own agent's action
         assert th.allclose(joint[i, :, j], modelled[pair])
-    q = policy.q_values(policy.critic_target, policy.critic_context(features, None), joint)
+    q = policy.critic_target(policy.critic.context(features, None), joint)
     assert q.shape == (1, 3, 4)
 
 
@@ -86,7 +86,7 @@ def test_critic_target_uses_the_models_not_the_true_policies():
         optimizer_states = [copy.deepcopy(optimizer.state_dict()) for optimizer in optimizers]
         th.manual_seed(0), np.random.seed(0)
         model.train(1, 32)
-        after = model.critic[0].weight.detach().clone()
+        after = model.critic.qf[0].weight.detach().clone()
         model.policy.load_state_dict(state)
         for optimizer, optimizer_state in zip(optimizers, optimizer_states, strict=True):
             optimizer.load_state_dict(optimizer_state)
@@ -96,13 +96,13 @@ def test_critic_target_uses_the_models_not_the_true_policies():
     # Changing the other agents' true target actors must not change the critic update...
     with th.no_grad():
         for member in (0, 1):
-            model.actor_target[-1].bias[member] += 5.0
+            model.actor_target.mu[-1].bias[member] += 5.0
     changed_actors = critic_after_one_step()
     with th.no_grad():
         for member in (0, 1):
-            model.actor_target[-1].bias[member] -= 5.0
+            model.actor_target.mu[-1].bias[member] -= 5.0
         # ... but changing the models of the others does.
-        model.policy.inferred_target[-1].bias += 5.0
+        model.policy.inferred_target.net[-1].bias += 5.0
     changed_models = critic_after_one_step()
     # Critic 2's target reads agent 2's own target actor only; critics 0 and 1 read actor 0 or 1 as their own.
     assert th.allclose(changed_actors[2], reference[2])
@@ -114,13 +114,15 @@ def test_fit_approaches_fixed_true_policies_and_is_logged(continuous):
     model = MADDPG("MlpPolicy", env, infer_policies=True, learning_starts=0, batch_size=64, seed=0)
     model.actor.optimizer.step = lambda: None  # the true policies stay fixed, so the models have a still target
     with th.no_grad():  # ... and far from the untrained models' uniform or zero-mean guess
-        model.actor[-1].bias.copy_(2.0 * th.randn(model.actor[-1].bias.shape, generator=th.Generator().manual_seed(0)))
+        model.actor.mu[-1].bias.copy_(
+            2.0 * th.randn(model.actor.mu[-1].bias.shape, generator=th.Generator().manual_seed(0))
+        )
     policy, buffer = model.policy, model.replay_buffer
 
     def error() -> float:
         features = policy.features(buffer.to_torch(buffer.observations[: buffer.size(), 0]))
-        outputs = policy.actor_outputs(model.actor, features)
-        return policy.inferred_error(policy.inferred_outputs(policy.inferred, features), outputs).mean().item()
+        outputs = model.actor(features)
+        return policy.inferred.error(policy.inferred(features), outputs).mean().item()
 
     model.learn(50)
     early = error()
@@ -137,7 +139,7 @@ def test_entropy_weight_keeps_the_gaussian_wider():
         model = MADDPG("MlpPolicy", SPREAD, infer_policies=True, inference_entropy_weight=weight, **FAST)
         model.learn(300)
         features = model.policy.features(model.replay_buffer.to_torch(model.replay_buffer.observations[:200, 0]))
-        outputs = model.policy.inferred_outputs(model.policy.inferred, features)
+        outputs = model.policy.inferred(features)
         return outputs[..., 5:].mean().item()
 
     assert log_std_after(10.0) > log_std_after(0.0)

@@ -26,7 +26,7 @@ def test_frozen_encoder_round_trips_through_save_and_load(tmp_path, encoder_file
     encoder = LatentEncoder(**LatentEncoder.kwargs_from_file(encoder_file, frozen=True))
     before = {k: v.clone() for k, v in encoder.state_dict().items()}
     model = algo("MlpPolicy", ROVER, policy_kwargs=dict(observation_encoder=encoder), **FAST).learn(120)
-    assert model.policy.actor[0].weight.shape[1] == 10  # actors read the 10 latents, not 40 values
+    assert model.policy.actor.mu[0].weight.shape[1] == 10  # actors read the 10 latents, not 40 values
     for key, value in model.policy.observation_encoder.state_dict().items():
         assert th.equal(value, before[key]), "a frozen encoder must not change"
     model.save(tmp_path / "m")

@@ -21,7 +21,7 @@ def _real_parts(actions: np.ndarray) -> list[np.ndarray]:
 def _actor_logits(model, obs: np.ndarray) -> list[np.ndarray]:
     with th.no_grad():
         features = model.policy.features(th.as_tensor(obs, dtype=th.float32))
-        outputs = model.policy.actor_outputs(model.actor, features).transpose(0, 1).numpy()
+        outputs = model.actor(features).transpose(0, 1).numpy()
     return _real_parts(outputs)
 
 
@@ -69,13 +69,13 @@ def test_the_critics_see_simplex_actions_and_the_actor_gets_their_gradient():
     model = MADDPG("MlpPolicy", SPEAKER_LISTENER, **SIMPLEX, **FAST).learn(100)
     policy = model.policy
     data = model.replay_buffer.sample(32)
-    outputs = policy.actor_outputs(model.actor, data.observations).detach().requires_grad_(True)
+    outputs = model.actor(data.observations).detach().requires_grad_(True)
     actions = policy.differentiable_actions(outputs, 1.0, "soft")  # (N, B, A)
     for part, dim in zip(actions, REAL_DIMS, strict=True):
         th.testing.assert_close(((part[:, :dim] + 1.0) / 2.0).sum(-1), th.ones(32))
         assert th.all(part[:, dim:] == 0.0)
-    context = policy.critic_context(data.observations, data.states)
-    q = policy.q_values(model.critic, context, policy.buffer_actions(data.actions), own_actions=actions)
+    context = policy.critic.context(data.observations, data.states)
+    q = model.critic(context, policy.buffer_actions(data.actions), own_actions=actions)
     q[0].sum().backward()
     assert outputs.grad[:, :, : max(REAL_DIMS)].abs().sum() > 0
     assert th.all(outputs.grad[0, :, 3:] == 0.0)  # padded logits get no gradient

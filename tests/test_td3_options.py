@@ -28,23 +28,23 @@ def _changed(before, module):
 def test_twin_critics_train_towards_the_smaller_target(algo):
     model = algo("MlpPolicy", SPREAD, **TWIN, **FAST).learn(100)
     policy = model.policy
-    assert policy.critic[0].weight.shape[0] == 2 * 3  # member k * N + i: critic k of agent i
+    assert policy.critic.qf[0].weight.shape[0] == 2 * 3  # member k * N + i: critic k of agent i
     with th.no_grad():  # the second target critics value everything 5 lower than the first
-        policy.critic_target[-1].bias[3:] = policy.critic_target[-1].bias[:3] - 5.0
-        policy.critic_target[-1].weight[3:] = policy.critic_target[-1].weight[:3]
+        policy.critic_target.qf[-1].bias[3:] = policy.critic_target.qf[-1].bias[:3] - 5.0
+        policy.critic_target.qf[-1].weight[3:] = policy.critic_target.qf[-1].weight[:3]
         for layer in (0, 2):
-            policy.critic_target[layer].weight[3:] = policy.critic_target[layer].weight[:3]
-            policy.critic_target[layer].bias[3:] = policy.critic_target[layer].bias[:3]
+            policy.critic_target.qf[layer].weight[3:] = policy.critic_target.qf[layer].weight[:3]
+            policy.critic_target.qf[layer].bias[3:] = policy.critic_target.qf[layer].bias[:3]
     data = _fixed_batch(model)
     with th.no_grad():
-        next_actions = policy.differentiable_actions(
-            policy.actor_outputs(model.actor_target, data.next_observations), 1.0, "soft"
-        ).transpose(0, 1)
-        next_context = policy.critic_context(data.next_observations, data.next_states)
-        next_q = policy.q_values(model.critic_target, next_context, next_actions)
+        next_actions = policy.differentiable_actions(model.actor_target(data.next_observations), 1.0, "soft").transpose(
+            0, 1
+        )
+        next_context = policy.critic.context(data.next_observations, data.next_states)
+        next_q = model.critic_target(next_context, next_actions)
         assert th.allclose(next_q[1], next_q[0] - 5.0, atol=1e-4)
-        context = policy.critic_context(data.observations, data.states)
-        q = policy.q_values(model.critic, context, policy.buffer_actions(data.actions))
+        context = policy.critic.context(data.observations, data.states)
+        q = model.critic(context, policy.buffer_actions(data.actions))
         target = data.agent_rewards.T + (1 - data.agent_dones.T) * model.gamma * next_q[1]
         expected = (q - target).pow(2).mean(dim=2).mean().item()
         with_first = (q - (target + 5.0 * model.gamma * (1 - data.agent_dones.T))).pow(2).mean(dim=2).mean().item()
@@ -121,11 +121,11 @@ def test_twin_critics_in_every_critic_layout(layout):
     model = MADDPG("MlpPolicy", SPREAD, **layout, **FAST).learn(100)
     policy = model.policy
     data = model.replay_buffer.sample(8)
-    context = policy.critic_context(data.observations, data.states)
-    q = policy.q_values(model.critic, context, policy.buffer_actions(data.actions))
+    context = policy.critic.context(data.observations, data.states)
+    q = model.critic(context, policy.buffer_actions(data.actions))
     assert q.shape == (2, 3, 8) and not th.allclose(q[0], q[1])
     own = th.zeros(3, 8, 5, requires_grad=True)
-    q_own = policy.q_values(model.critic, context, policy.buffer_actions(data.actions), own_actions=own)
+    q_own = model.critic(context, policy.buffer_actions(data.actions), own_actions=own)
     assert q_own.shape == (2, 3, 8)
     q_own[0, 1].sum().backward()
     assert own.grad[1].abs().sum() > 0 and own.grad[[0, 2]].abs().sum() == 0

@@ -7,8 +7,8 @@ objective of agent ``i`` is the mean over its K sub-policies of each one's objec
 transitions. The K x N actors are one batched network of ``K * N`` members (member
 ``k * N + i`` is sub-policy ``k`` of agent ``i``), so all of them run in one pass.
 
-The helpers here are pure functions on index arrays and tensors; the algorithm decides when to
-draw (episode starts) and the policy where to use them.
+:class:`EnsembleActor` is the policy's actor then; the helpers are pure functions on index arrays
+and tensors, and the algorithm decides when to draw (episode starts).
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ from collections.abc import Sequence
 import numpy as np
 import torch as th
 import torch.nn.functional as F
+
+from sb3_maddpg.common.policies import BatchedActor
 
 
 def team_index(teams: Sequence[str]) -> np.ndarray:
@@ -102,3 +104,40 @@ def sub_policy_mean(values: th.Tensor, indices: th.Tensor | None, n_sub_policies
     sums = th.einsum("nb,nbk->nk", values, one_hot)
     present = (counts > 0).to(values.dtype)
     return (sums / counts.clamp(min=1.0) * present).sum(dim=1) / present.sum(dim=1)
+
+
+class EnsembleActor(BatchedActor):
+    """K sub-policies per agent, one batched network of ``K * N`` members (member ``k * N + i`` is
+    sub-policy ``k`` of agent ``i``; with shared parameters, member ``k`` serves every agent).
+
+    The parameters are :class:`~sb3_maddpg.common.policies.BatchedActor`'s, with ``n_sub_policies`` K.
+    """
+
+    def __init__(self, *args, n_sub_policies: int, **kwargs) -> None:
+        super().__init__(*args, n_sub_policies=n_sub_policies, **kwargs)
+        self.n_sub_policies = n_sub_policies
+
+    def forward(self, features: th.Tensor, sub_policies: th.Tensor | None = None) -> th.Tensor:
+        """Every sub-policy runs in the batched pass; each row keeps its own agents' outputs.
+
+        :param features: ``(B, N, F)``
+        :param sub_policies: ``(B, N)`` (or ``(1, N)``) the sub-policy each agent acts with in each row
+        :return: ``(N, B, A)``
+        """
+        if sub_policies is None:
+            raise ValueError("An ensemble's actor outputs need the sub-policy of each agent (sub_policies).")
+        inputs = self.member_inputs(features).repeat(self.n_sub_policies, 1, 1)
+        outputs = self.mu(inputs).reshape(self.n_sub_policies, self.n_agents, features.shape[0], self.act_dim)
+        return select_sub_policies(outputs, sub_policies)
+
+    def sub_policies_to_act(self, indices: th.Tensor | None, n_rows: int) -> th.Tensor:
+        """The sub-policies action selection uses: ``indices`` (the algorithm's choice), or a fresh draw
+        per row and agent when ``None``."""
+        if indices is None:
+            return th.randint(self.n_sub_policies, (n_rows, self.n_agents), device=self.agent_ids.device)
+        if indices.shape[0] not in (1, n_rows):
+            raise ValueError(
+                f"{indices.shape[0]} rows of sub-policy indices for {n_rows} observations: "
+                "set one row per observation, or a single row for all."
+            )
+        return indices

@@ -9,8 +9,8 @@ approximations form one batched network (one member per ``(i, j)`` pair, ``i != 
 - continuous actions: a diagonal Gaussian with a learned mean (``tanh``, in the [-1, 1] action
   scale of the replay buffer) and a learned, state-dependent log-std.
 
-The functions here take the members' outputs and the pairs' action masks, so they know nothing
-of the networks.
+:class:`InferredPolicies` is that network; the functions below it take the members' outputs and
+the pairs' action masks, so they know nothing of the networks.
 """
 
 from __future__ import annotations
@@ -19,8 +19,11 @@ import math
 
 import torch as th
 import torch.nn.functional as F
+from torch import nn
 
+from sb3_maddpg.common.batched import BatchedMLP
 from sb3_maddpg.common.gumbel import MASKED_LOGIT, sample_gumbel_softmax
+from sb3_maddpg.common.policies import load_layers_saved_unnested
 
 #: The Gaussian's log-std is clamped to this range (SAC's bounds): no collapse, no explosion.
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
@@ -31,6 +34,75 @@ def agent_pairs(n_agents: int) -> tuple[th.Tensor, th.Tensor]:
     """The ``(observer i, other j)`` pairs with ``i != j``, observer-major: ``(0,1), (0,2), (1,0), ...``."""
     observers, others = zip(*[(i, j) for i in range(n_agents) for j in range(n_agents) if i != j], strict=True)
     return th.tensor(observers), th.tensor(others)
+
+
+class InferredPolicies(nn.Module):
+    """Every agent's approximations ``mu_hat_i^j`` of the other agents' policies: one member per pair.
+
+    :param act_mask: ``(N, A)`` bool, each agent's real action dims
+    :param feature_dim: F, the input size (the approximated agent's features ``o_j``)
+    :param discrete: categorical approximations (else Gaussian)
+    :param net_arch: hidden sizes
+    :param activation_fn: activation between hidden layers
+    """
+
+    def __init__(
+        self,
+        act_mask: th.Tensor,
+        feature_dim: int,
+        discrete: bool,
+        net_arch: list[int],
+        activation_fn: type[nn.Module] = nn.ReLU,
+    ) -> None:
+        super().__init__()
+        n_agents, act_dim = act_mask.shape
+        self.n_agents, self.discrete = n_agents, discrete
+        observers, others = agent_pairs(n_agents)
+        self.register_buffer("pair_observers", observers, persistent=False)
+        self.register_buffer("pair_others", others, persistent=False)
+        self.register_buffer("pair_mask", act_mask[others][:, None], persistent=False)
+        self.net = BatchedMLP(len(observers), feature_dim, net_arch, output_dim(act_dim, discrete), activation_fn)
+        load_layers_saved_unnested(self, "net")
+
+    def forward(self, features: th.Tensor) -> th.Tensor:
+        """Pair ``(i, j)``'s model of agent ``j``'s policy, evaluated on ``o_j``.
+
+        :param features: ``(B, N, F)``
+        :return: ``(P, B, D)``, ``P = N * (N - 1)`` pairs, observer-major
+        """
+        return self.net(features.transpose(0, 1)[self.pair_others])
+
+    def log_prob_and_entropy(self, outputs: th.Tensor, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """``(P, B)`` log-likelihood of agent ``j``'s buffer actions under pair ``(i, j)``'s model, and its entropy.
+
+        :param outputs: from :meth:`forward`
+        :param actions: ``(B, N, A)`` the buffer's actions in the critic's encoding
+        """
+        return log_prob_and_entropy(outputs, actions.transpose(0, 1)[self.pair_others], self.pair_mask, self.discrete)
+
+    def joint_actions(
+        self, features: th.Tensor, actions: th.Tensor, temperature: float, estimator: str, **options: float
+    ) -> th.Tensor:
+        """Each critic's joint action with its models of the other agents: ``(N, B, N, A)``.
+
+        Critic ``i`` keeps ``actions[:, i]`` (its own agent's action) and sees, for every other
+        agent ``j``, the action of its model ``mu_hat_i^j(o_j)``.
+
+        :param features: ``(B, N, F)``
+        :param actions: ``(B, N, A)`` the agents' own actions (their target policies')
+        """
+        modelled = approximate_actions(self(features), self.pair_mask, self.discrete, temperature, estimator, **options)
+        joint = actions.unsqueeze(0).repeat(self.n_agents, 1, 1, 1)
+        joint[self.pair_observers, :, self.pair_others] = modelled
+        return joint
+
+    def error(self, outputs: th.Tensor, actor_outputs: th.Tensor) -> th.Tensor:
+        """``(P,)`` distance of each model to the true policy (KL, or mean action error) on the batch.
+
+        :param outputs: from :meth:`forward`
+        :param actor_outputs: ``(N, B, A)`` the true policies' outputs on the same rows
+        """
+        return approximation_error(outputs, actor_outputs[self.pair_others], self.pair_mask, self.discrete)
 
 
 def output_dim(act_dim: int, discrete: bool) -> int:

@@ -1,5 +1,6 @@
 """IDDPG's policy: MADDPG's, with each critic local to its agent."""
 
+from sb3_maddpg.common.policies import LocalCritic
 from sb3_maddpg.maddpg.policies import MADDPGPolicy
 
 
@@ -10,4 +11,4 @@ class IDDPGPolicy(MADDPGPolicy):
     see :class:`~sb3_maddpg.maddpg.policies.MADDPGPolicy` for the parameters.
     """
 
-    centralised_critic = False
+    critic_class = LocalCritic

@@ -20,7 +20,7 @@ from torch import nn
 
 from sb3_maddpg.common.batched import clip_grad_norm_per_member
 from sb3_maddpg.common.buffers import MultiAgentReplayBuffer
-from sb3_maddpg.common.ensembles import as_sub_policy_indices, draw_sub_policies, team_index
+from sb3_maddpg.common.ensembles import as_sub_policy_indices, draw_sub_policies, sub_policy_mean, team_index
 from sb3_maddpg.common.gumbel import check_estimator
 from sb3_maddpg.common.persistence import check_agent_spec, read_saved_data, write_atomically
 from sb3_maddpg.common.schedules import make_schedule
@@ -278,15 +278,15 @@ class MADDPG(OffPolicyAlgorithm):
             self._n_updates += 1
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
             features, next_features = policy.features(data.observations), policy.features(data.next_observations)
-            context = policy.critic_context(features.detach(), data.states)
+            context = self.critic.context(features.detach(), data.states)
             actions = policy.buffer_actions(data.actions)  # (B, N, A)
             sub_policies = data.sub_policies  # ensembles: (B, N) the sub-policy each agent acted with, else None
 
             # Inferred policies: agent i fits mu_hat_i^j to agent j's actions, for every pair i != j:
             # maximise log mu_hat_i^j(a_j | o_j) + lambda * H(mu_hat_i^j)
             if self.infer_policies:
-                inferred = policy.inferred_outputs(policy.inferred, features.detach())
-                log_prob, entropy = policy.inferred_log_prob_and_entropy(inferred, actions)
+                inferred = policy.inferred(features.detach())
+                log_prob, entropy = policy.inferred.log_prob_and_entropy(inferred, actions)
                 inference_loss = -(log_prob + self.inference_entropy_weight * entropy).mean(dim=1)  # one per pair
                 self._gradient_step(policy.inferred, inference_loss)
 
@@ -294,7 +294,7 @@ class MADDPG(OffPolicyAlgorithm):
             # with inferred policies critic i sees its models mu_hat'_i^j(o'_j) in place of mu'_j, j != i;
             # with n_critics > 1, Q'_i is the minimum over agent i's target critics (clipped double-Q)
             with th.no_grad():
-                next_outputs = policy.actor_outputs(self.actor_target, next_features, sub_policies)
+                next_outputs = self.actor_target(next_features, sub_policies)
                 next_actions = policy.differentiable_actions(next_outputs, **gumbel)
                 if self.target_policy_noise > 0 and policy.gaussian_exploration:  # TD3's target policy smoothing
                     noise = th.randn_like(next_actions) * self.target_policy_noise
@@ -304,13 +304,11 @@ class MADDPG(OffPolicyAlgorithm):
                     )
                 next_actions = next_actions.transpose(0, 1)
                 if self.infer_policies:
-                    next_actions = policy.inferred_joint_actions(
-                        policy.inferred_target, next_features, next_actions, **gumbel
-                    )
-                next_context = policy.critic_context(next_features, data.next_states)
-                next_q = policy.q_values(self.critic_target, next_context, next_actions).min(dim=0).values
+                    next_actions = policy.inferred_target.joint_actions(next_features, next_actions, **gumbel)
+                next_context = self.critic_target.context(next_features, data.next_states)
+                next_q = self.critic_target(next_context, next_actions).min(dim=0).values
                 target_q = data.agent_rewards.T + (1.0 - data.agent_dones.T) * self.gamma * next_q
-            q = policy.q_values(self.critic, context, actions)  # (n_critics, N, B)
+            q = self.critic(context, actions)  # (n_critics, N, B)
             critic_loss = (q - target_q).pow(2).mean(dim=2)  # one loss per critic and agent
             self._gradient_step(self.critic, critic_loss)
             critic_losses.append(critic_loss.detach())
@@ -320,10 +318,12 @@ class MADDPG(OffPolicyAlgorithm):
             # Actors: maximise Q_i(x, a_1, ..., mu_i(o_i), ..., a_N), the others' actions from the buffer, with an
             # L2 penalty on mu_i's pre-activation output; ensembles: each sub-policy on the rows it acted in,
             # averaged over the agent's K sub-policies
-            outputs = policy.actor_outputs(self.actor, features, sub_policies)
+            outputs = self.actor(features, sub_policies)
             own_actions = policy.differentiable_actions(outputs, **gumbel)
-            actor_q = policy.q_values(self.critic, context, actions, own_actions=own_actions)[0]  # no critic grads
-            actor_loss = policy.sub_policy_mean(-actor_q + self.actor_reg * policy.output_l2(outputs), sub_policies)
+            actor_q = self.critic(context, actions, own_actions=own_actions)[0]  # no critic weight gradients
+            actor_loss = sub_policy_mean(
+                -actor_q + self.actor_reg * policy.output_l2(outputs), sub_policies, self.n_sub_policies
+            )
             self._gradient_step(self.actor, actor_loss)
 
             # Polyak: theta' <- tau * theta + (1 - tau) * theta', for critics, actors (and inferred policies) at once
@@ -332,7 +332,7 @@ class MADDPG(OffPolicyAlgorithm):
             actor_losses.append(actor_loss.detach())
             if self.infer_policies:
                 inference_losses.append(inference_loss.detach())
-                inference_errors.append(policy.inferred_error(inferred.detach(), outputs.detach()))
+                inference_errors.append(policy.inferred.error(inferred.detach(), outputs.detach()))
         # Per agent: the mean over the updates and over the agent's critics.
         critic_loss_means = th.stack(critic_losses).mean(dim=(0, 1))
         self._record_losses(critic_loss_means, th.stack(actor_losses).mean(0) if actor_losses else None)
