@@ -15,11 +15,12 @@ from sb3_maddpg.version import __version__
 _LAZY = {
     "MADDPG": "sb3_maddpg.maddpg",
     "IDDPG": "sb3_maddpg.iddpg",
+    "MATD3": "sb3_maddpg.matd3",
     "MultiAgentReplayBuffer": "sb3_maddpg.common.buffers",
     "make_vec_env": "sb3_maddpg.common.vec_env",
 }
 
-__all__ = ["IDDPG", "MADDPG", "MultiAgentReplayBuffer", "__version__", "make_vec_env"]
+__all__ = ["IDDPG", "MADDPG", "MATD3", "MultiAgentReplayBuffer", "__version__", "make_vec_env"]
 
 
 def __getattr__(name: str) -> Any:

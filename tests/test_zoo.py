@@ -43,7 +43,7 @@ def run_folders(log_folder, algo="maddpg"):
 
 
 # -- the YAML files --------------------------------------------------------------------------------------
-@pytest.mark.parametrize("algo", ["maddpg", "iddpg"])
+@pytest.mark.parametrize("algo", ["maddpg", "iddpg", "matd3"])
 def test_yaml_covers_every_env_and_avoids_zoo_noise(algo):
     entries = read_yaml(algo)
     assert set(entries) == {*env_ids(), "paper"}
@@ -53,7 +53,7 @@ def test_yaml_covers_every_env_and_avoids_zoo_noise(algo):
         assert entry["policy"] == "MlpPolicy" and entry["n_timesteps"] > 0, name
 
 
-@pytest.mark.parametrize("algo", ["maddpg", "iddpg"])
+@pytest.mark.parametrize("algo", ["maddpg", "iddpg", "matd3"])
 def test_paper_entry_equals_the_python_preset(algo):
     paper = read_yaml(algo)["paper"]
     assert paper.pop("n_timesteps") == presets.PAPER_TIMESTEPS
@@ -86,7 +86,7 @@ def test_the_python_preset_builds_the_paper_model():
     assert model.policy.net_arch == [64, 64] and model.policy.activation_fn is nn.ReLU
 
 
-@pytest.mark.parametrize("algo", ["maddpg", "iddpg"])
+@pytest.mark.parametrize("algo", ["maddpg", "iddpg", "matd3"])
 def test_every_entry_builds_and_trains(tmp_path, algo):
     """rl-zoo3's ExperimentManager reads each entry, builds the model and takes a few gradient steps."""
     registration.register()

@@ -19,10 +19,12 @@ from sb3_maddpg.iddpg import IDDPG
 from sb3_maddpg.iddpg.policies import IDDPGPolicy
 from sb3_maddpg.maddpg import MADDPG
 from sb3_maddpg.maddpg.policies import MADDPGPolicy
+from sb3_maddpg.matd3 import MATD3
+from sb3_maddpg.matd3.policies import MATD3Policy
 from sb3_maddpg.zoo import samplers
 
 #: ``--algo`` name -> algorithm class
-ZOO_ALGOS: dict[str, type[MADDPG]] = {"maddpg": MADDPG, "iddpg": IDDPG}
+ZOO_ALGOS: dict[str, type[MADDPG]] = {"maddpg": MADDPG, "iddpg": IDDPG, "matd3": MATD3}
 
 HYPERPARAMS_DIR = pathlib.Path(__file__).parent / "hyperparams"
 
@@ -43,6 +45,8 @@ def yaml_namespace() -> dict[str, Any]:
         "IDDPG": IDDPG,
         "MADDPGPolicy": MADDPGPolicy,
         "IDDPGPolicy": IDDPGPolicy,
+        "MATD3": MATD3,
+        "MATD3Policy": MATD3Policy,
         "MultiAgentReplayBuffer": MultiAgentReplayBuffer,
         "LatentEncoder": LatentEncoder,
     }
@@ -81,9 +85,11 @@ def register(playback: bool = False) -> None:
     rl_zoo3.hyperparams_opt.HYPERPARAMS_SAMPLER.update(
         maddpg=samplers.sample_maddpg_params, iddpg=samplers.sample_iddpg_params
     )
+    rl_zoo3.hyperparams_opt.HYPERPARAMS_SAMPLER["matd3"] = samplers.sample_matd3_params
     rl_zoo3.hyperparams_opt.HYPERPARAMS_CONVERTER.update(
         maddpg=samplers.convert_maddpg_params, iddpg=samplers.convert_iddpg_params
     )
+    rl_zoo3.hyperparams_opt.HYPERPARAMS_CONVERTER["matd3"] = samplers.convert_maddpg_params
     names = yaml_namespace()
     vars(rl_zoo3.exp_manager).update(names)
     vars(rl_zoo3.utils).update(names)

@@ -1,4 +1,4 @@
-"""Optuna samplers and converters of MADDPG and IDDPG hyperparameters for rl-zoo3.
+"""Optuna samplers and converters of MADDPG, IDDPG and MATD3 hyperparameters for rl-zoo3.
 
 rl-zoo3 calls a sampler as ``sampler(trial, n_actions, n_envs, additional_args)`` inside
 ``--optimize`` and merges what it returns into the YAML hyperparameters; ``--trial-id`` reloads
@@ -86,6 +86,26 @@ def convert_maddpg_params(sampled_params: dict[str, Any], evaluate: bool = False
     return hyperparams
 
 
-# IDDPG has MADDPG's hyperparameters: the same search space serves both.
+def sample_matd3_params(
+    trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict[str, Any]
+) -> dict[str, Any]:
+    """MADDPG's search space (:func:`sample_maddpg_params`) and MATD3's own: the actor and target
+    update delay and, for continuous actions, the std of the target policy smoothing noise.
+
+    :param trial: the Optuna trial
+    :param n_actions: first axis of a ``Box`` action space (0 for ``MultiDiscrete``)
+    :param n_envs: number of parallel envs (unused)
+    :param additional_args: rl-zoo3's extra arguments (unused)
+    :return: keyword arguments of the algorithm
+    """
+    hyperparams = sample_maddpg_params(trial, n_actions, n_envs, additional_args)
+    hyperparams["policy_delay"] = trial.suggest_int("policy_delay", 1, 3)
+    if n_actions > 0:
+        hyperparams["target_policy_noise"] = trial.suggest_float("target_policy_noise", 0.05, 0.5)
+    return hyperparams
+
+
+# IDDPG has MADDPG's hyperparameters: the same search space serves both (MATD3's raw parameters
+# convert as MADDPG's: its own two need no conversion).
 sample_iddpg_params = sample_maddpg_params
 convert_iddpg_params = convert_maddpg_params

@@ -1,0 +1,147 @@
+# rl-zoo3 hyperparameters of MATD3 (sb3_maddpg.MATD3), found by `sb3-maddpg train --algo matd3`.
+#
+# MATD3 (Ackermann et al., 2019) is MADDPG with twin critics (MATD3Policy: n_critics=2), target
+# policy smoothing (target_policy_noise 0.2, target_noise_clip 0.5; tanh actions only) and delayed
+# actor and target updates (policy_delay 2): its class defaults, so they are not repeated below.
+# Every entry mirrors maddpg.yml's, so the two algorithms compare at the same settings and budget;
+# the comments there say where each setting comes from.
+#
+# Keys are MATD3's keyword arguments plus rl-zoo3's own (n_timesteps, n_envs, env_kwargs, ...).
+# Do NOT use rl-zoo3's `noise_type` / `noise_std` keys (see maddpg.yml). The budgets (n_timesteps)
+# are starting points, not tuned results.
+
+# The MADDPG paper (Lowe et al., 2017): Adam 1e-2, gamma 0.95, tau 0.01, batch 1024, one
+# update every 100 steps after 25,600 random steps, 2x64 ReLU, grad clip 0.5, actor output
+# L2 1e-3, soft Gumbel-softmax at temperature 1, 25-step episodes, 60,000 episodes.
+paper:
+  n_timesteps: !!float 1.5e6
+  policy: MlpPolicy
+  learning_rate: !!float 1e-2
+  gamma: 0.95
+  tau: 0.01
+  batch_size: 1024
+  learning_starts: 25600
+  train_freq: 100
+  gradient_steps: 1
+  max_grad_norm: 0.5
+  actor_reg: !!float 1e-3
+  gumbel_estimator: soft
+  gumbel_temperature: 1.0
+  policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.ReLU)"
+  env_kwargs:
+    max_cycles: 25
+
+# MPE scenarios of the paper: more frequent, smaller updates than the paper's, which learn
+# in a shorter budget (the settings of examples/speaker_listener.py).
+sb3_maddpg/SimplePush-v0: &mpe
+  n_timesteps: !!float 1e6
+  policy: MlpPolicy
+  learning_rate: !!float 1e-3
+  gamma: 0.95
+  tau: 0.01
+  batch_size: 256
+  buffer_size: 1000000
+  learning_starts: 1000
+  train_freq: 4
+  gradient_steps: 1
+  exploration_noise: 0.1
+  max_grad_norm: 0.5
+  actor_reg: !!float 1e-3
+  policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.ReLU)"
+
+# Cooperative communication: the authors' relaxed moves (simplex_actions: the env receives the
+# Gumbel-softmax probability vector; exploration is that sampling, so exploration_noise does not
+# apply), two of TD3's remedies for the critics' overestimate (twin critics with clipped
+# double-Q, delayed actor updates; target smoothing does not apply to simplex actions), 2 x 128
+# networks and the paper's batches of 1024: in 320,000 steps (12,800 episodes) the best
+# checkpoints of four seeds touched the target at the end of 82 % of held-out episodes on
+# average (78 to 86 %), the final models 77 % (67 to 83 %); with batches of 256, 76 % and 61 %
+# on three seeds; about 32 CPU minutes per seed (docs/results.rst, speaker-listener;
+# benchmarks/reproduce.py speaker_listener_simplex_td3_wide_batch1024).
+sb3_maddpg/SimpleSpeakerListener-v0:
+  <<: *mpe
+  n_timesteps: !!float 3.2e5
+  batch_size: 1024
+  policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU, simplex_actions=True)"
+
+# The paper's navigation and predator-prey runs used 128 units.
+sb3_maddpg/SimpleSpread-v0:
+  <<: *mpe
+  policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU)"
+
+sb3_maddpg/SimpleAdversary-v0:
+  <<: *mpe
+
+sb3_maddpg/SimpleTag-v0:
+  <<: *mpe
+  policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU)"
+
+sb3_maddpg/SimpleCrypto-v0:
+  <<: *mpe
+
+# Collaborative drawing with the seed's 20 agents, the settings of `examples/drawing.py --credit
+# difference` (docs/results.rst: 1,000 episodes beat random agents on every task metric). Each agent
+# is credited with its difference reward, its own -|D_i| (tracing) or D_i (filling), which sums to
+# the seed's shared term; with the shared term itself 1,000 episodes did not beat random agents.
+# MADDPG's critics see the env's global state (critic_input "auto").
+sb3_maddpg/ImageTracing-v0: &drawing
+  <<: *mpe
+  n_timesteps: !!float 2.5e4
+  learning_starts: 2500
+  env_kwargs:
+    n_agents: 20
+    credit: difference
+
+sb3_maddpg/ImageFilling-v0:
+  <<: *drawing
+
+# PressurePlate: discrete actions (Gumbel-softmax exploration), 500-step episodes, so a
+# longer horizon; straight-through estimator near the temperatures Tilbury et al. (2023) found best.
+sb3_maddpg/PressurePlate-linear-4p-v0: &pressureplate
+  n_timesteps: !!float 2e6
+  policy: MlpPolicy
+  learning_rate: !!float 5e-4
+  gamma: 0.99
+  tau: 0.01
+  batch_size: 256
+  buffer_size: 1000000
+  learning_starts: 10000
+  train_freq: 4
+  gradient_steps: 1
+  gumbel_estimator: straight_through
+  gumbel_temperature: 0.7
+  max_grad_norm: 0.5
+  actor_reg: !!float 1e-3
+  policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU)"
+
+sb3_maddpg/PressurePlate-linear-5p-v0:
+  <<: *pressureplate
+  n_timesteps: !!float 3e6
+
+sb3_maddpg/PressurePlate-linear-6p-v0:
+  <<: *pressureplate
+  n_timesteps: !!float 4e6
+
+# The timed-plate seed anneals the Gumbel-softmax temperature.
+sb3_maddpg/PressurePlateTimed-v0:
+  <<: *pressureplate
+  gumbel_temperature: lin_1.0_0.5
+
+# Rover domain, the seed's learners: 2x512 tanh actors, critics with 512-wide tanh state and
+# action branches, lr 1e-4, tau 1e-3, gamma 0.99, batch 512, noise 0.5 (the seed's noise is
+# Ornstein-Uhlenbeck: rl-zoo3 reserves `noise_type`, so it is Gaussian here), 50-step episodes.
+sb3_maddpg/RoverDomain-v0:
+  n_timesteps: !!float 1e6
+  policy: MlpPolicy
+  learning_rate: !!float 1e-4
+  gamma: 0.99
+  tau: 0.001
+  batch_size: 512
+  buffer_size: 1000000
+  learning_starts: 5000
+  train_freq: 1
+  gradient_steps: 1
+  exploration_noise: 0.5
+  max_grad_norm: 0.5
+  actor_reg: 0.0
+  policy_kwargs: "dict(net_arch=dict(pi=[512, 512], qf=[]), activation_fn=nn.Tanh, critic_branch_size=512)"
