@@ -49,7 +49,7 @@ def test_zoo_knows_matd3():
     import rl_zoo3.hyperparams_opt
     import rl_zoo3.utils
 
-    assert rl_zoo3.utils.ALGOS["matd3"] is MATD3
+    assert rl_zoo3.utils.ALGOS["matd3"].algo_class is MATD3
     assert rl_zoo3.hyperparams_opt.HYPERPARAMS_SAMPLER["matd3"] is samplers.sample_matd3_params
     assert registration.hyperparams_file("matd3").name == "matd3.yml"
 

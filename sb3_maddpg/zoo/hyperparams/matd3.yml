@@ -4,11 +4,11 @@
 # policy smoothing (target_policy_noise 0.2, target_noise_clip 0.5; tanh actions only) and delayed
 # actor and target updates (policy_delay 2): its class defaults, so they are not repeated below.
 # Every entry mirrors maddpg.yml's, so the two algorithms compare at the same settings and budget;
-# the comments there say where each setting comes from.
+# the comments there say where each setting comes from, and how exploration (`exploration_noise`,
+# or rl-zoo3's `noise_type` / `noise_std`) and `monitor_kwargs` work.
 #
 # Keys are MATD3's keyword arguments plus rl-zoo3's own (n_timesteps, n_envs, env_kwargs, ...).
-# Do NOT use rl-zoo3's `noise_type` / `noise_std` keys (see maddpg.yml). The budgets (n_timesteps)
-# are starting points, not tuned results.
+# The budgets (n_timesteps) are starting points, not tuned results.
 
 # The MADDPG paper (Lowe et al., 2017): Adam 1e-2, gamma 0.95, tau 0.01, batch 1024, one
 # update every 100 steps after 25,600 random steps, 2x64 ReLU, grad clip 0.5, actor output
@@ -63,6 +63,8 @@ sb3_maddpg/SimpleSpeakerListener-v0:
   n_timesteps: !!float 3.2e5
   batch_size: 1024
   policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU, simplex_actions=True)"
+  # info["is_success"] at episode end (the paper's success): in the monitor files for `plot_train -y success`.
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
 
 # The paper's navigation and predator-prey runs used 128 units.
 sb3_maddpg/SimpleSpread-v0:
@@ -71,6 +73,8 @@ sb3_maddpg/SimpleSpread-v0:
 
 sb3_maddpg/SimpleAdversary-v0:
   <<: *mpe
+  # info["is_success"] at episode end (the paper's success): in the monitor files for `plot_train -y success`.
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
 
 sb3_maddpg/SimpleTag-v0:
   <<: *mpe
@@ -78,11 +82,13 @@ sb3_maddpg/SimpleTag-v0:
 
 sb3_maddpg/SimpleCrypto-v0:
   <<: *mpe
+  # info["is_success"] at episode end (the paper's success): in the monitor files for `plot_train -y success`.
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
 
-# Collaborative drawing with the seed's 20 agents, the settings of `examples/drawing.py --credit
+# Collaborative drawing with Nataraj and Pai's 20 agents, the settings of `examples/drawing.py --credit
 # difference` (docs/results.rst: 1,000 episodes beat random agents on every task metric). Each agent
 # is credited with its difference reward, its own -|D_i| (tracing) or D_i (filling), which sums to
-# the seed's shared term; with the shared term itself 1,000 episodes did not beat random agents.
+# Nataraj and Pai's shared term; with the shared term itself 1,000 episodes did not beat random agents.
 # MADDPG's critics see the env's global state (critic_input "auto").
 sb3_maddpg/ImageTracing-v0: &drawing
   <<: *mpe
@@ -113,6 +119,8 @@ sb3_maddpg/PressurePlate-linear-4p-v0: &pressureplate
   max_grad_norm: 0.5
   actor_reg: !!float 1e-3
   policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU)"
+  # info["is_success"] at episode end (the paper's success): in the monitor files for `plot_train -y success`.
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
 
 sb3_maddpg/PressurePlate-linear-5p-v0:
   <<: *pressureplate
@@ -122,13 +130,13 @@ sb3_maddpg/PressurePlate-linear-6p-v0:
   <<: *pressureplate
   n_timesteps: !!float 4e6
 
-# The timed-plate seed anneals the Gumbel-softmax temperature.
+# The PressurePlate report anneals the Gumbel-softmax temperature.
 sb3_maddpg/PressurePlateTimed-v0:
   <<: *pressureplate
   gumbel_temperature: lin_1.0_0.5
 
-# Rover domain, the seed's learners: 2x512 tanh actors, critics with 512-wide tanh state and
-# action branches, lr 1e-4, tau 1e-3, gamma 0.99, batch 512, noise 0.5 (the seed's noise is
+# Rover domain, the rover paper's learners: 2x512 tanh actors, critics with 512-wide tanh state and
+# action branches, lr 1e-4, tau 1e-3, gamma 0.99, batch 512, noise 0.5 (the paper's noise is
 # Ornstein-Uhlenbeck: rl-zoo3 reserves `noise_type`, so it is Gaussian here), 50-step episodes.
 sb3_maddpg/RoverDomain-v0:
   n_timesteps: !!float 1e6
