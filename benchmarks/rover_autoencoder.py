@@ -40,7 +40,8 @@ from torch import nn
 
 import sb3_maddpg  # noqa: F401
 from sb3_maddpg import IDDPG, MADDPG
-from sb3_maddpg.common.autoencoder import LatentEncoder, collect_observations, train_autoencoder
+from sb3_maddpg.common.autoencoder import LatentEncoder
+from sb3_maddpg.common.autoencoder_training import collect_observations, train_autoencoder
 from sb3_maddpg.common.callbacks import MetricsEvalCallback
 from sb3_maddpg.common.evaluation import RandomPolicy, evaluate_agents
 from sb3_maddpg.envs.rover.rover_domain_v0 import parallel_env

@@ -12,9 +12,8 @@ import torch as th
 from torch import nn
 
 import sb3_maddpg.envs  # noqa: F401  (registers the ids)
-from sb3_maddpg.common.autoencoder import (
-    LatentEncoder,
-    ObservationAutoencoder,
+from sb3_maddpg.common.autoencoder import LatentEncoder, ObservationAutoencoder
+from sb3_maddpg.common.autoencoder_training import (
     collect_observations,
     deduplicate,
     evaluate_autoencoder,
