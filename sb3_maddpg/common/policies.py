@@ -112,9 +112,9 @@ class CentralisedCritic(nn.Module):
     :param feature_dim: F, each agent's feature size
     :param act_dim: A
     :param net_arch: hidden sizes
+    :param n_critics: critics per agent (2: TD3's clipped double-Q)
     :param activation_fn: activation between hidden layers
     :param state_dim: the env's global state size when the critic reads the state instead of the features
-    :param n_critics: critics per agent (2: TD3's clipped double-Q)
     :param share_parameters: one network per critic index for all agents, fed a one-hot agent id
     :param branch_size: separate state and action branches of this width (the rover domain's critic,
         :class:`~sb3_maddpg.common.batched.BranchedCritic`); ``None``: one MLP
@@ -129,9 +129,9 @@ class CentralisedCritic(nn.Module):
         feature_dim: int,
         act_dim: int,
         net_arch: list[int],
+        n_critics: int = 1,
         activation_fn: type[nn.Module] = nn.ReLU,
         state_dim: int | None = None,
-        n_critics: int = 1,
         share_parameters: bool = False,
         branch_size: int | None = None,
     ) -> None:

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import math
-import pathlib
-from collections import deque
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -12,17 +9,14 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise, NormalActionNoise, OrnsteinUhlenbeckActionNoise
-from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import safe_mean
 from torch import nn
 
 from sb3_maddpg.common.batched import clip_grad_norm_per_member
-from sb3_maddpg.common.buffers import MultiAgentReplayBuffer
-from sb3_maddpg.common.ensembles import as_sub_policy_indices, draw_sub_policies, sub_policy_mean, team_index
+from sb3_maddpg.common.ensembles import sub_policy_mean
 from sb3_maddpg.common.gumbel import check_estimator
-from sb3_maddpg.common.persistence import check_agent_spec, read_saved_data, write_atomically
+from sb3_maddpg.common.off_policy_algorithm import MultiAgentOffPolicyAlgorithm
 from sb3_maddpg.common.schedules import make_schedule
 from sb3_maddpg.envs.joint_env import AgentSpec
 from sb3_maddpg.maddpg.policies import MADDPGPolicy
@@ -31,7 +25,7 @@ SelfMADDPG = TypeVar("SelfMADDPG", bound="MADDPG")
 NOISE_TYPES = ("normal", "ornstein-uhlenbeck")
 
 
-class MADDPG(OffPolicyAlgorithm):
+class MADDPG(MultiAgentOffPolicyAlgorithm):
     """Multi-Agent DDPG: decentralised actors, centralised critics (Lowe et al., 2017).
 
     Paper: https://arxiv.org/abs/1706.02275. Each agent ``i`` has an actor ``mu_i(o_i)`` and a
@@ -182,50 +176,13 @@ class MADDPG(OffPolicyAlgorithm):
         self.n_sub_policies, self.sub_policy_per_team = int(n_sub_policies), sub_policy_per_team
         self.infer_policies, self.inference_entropy_weight = infer_policies, inference_entropy_weight
         self.agent_spec: AgentSpec | None = None
-        # Ensembles: the sub-policies acting in the training envs, and those predict() uses (not saved).
-        self._rollout_sub_policies: np.ndarray | None = None
-        self._drawn_sub_policies: np.ndarray | None = None
-        self._fixed_sub_policies: np.ndarray | None = None
         if _init_setup_model:
             self._setup_model()
 
     # -- set-up -------------------------------------------------------------------------------
-    @staticmethod
-    def _agent_spec_of(env: Any) -> AgentSpec | None:
-        """The spec a (vectorised) joint env declares, or ``None`` for an env without one."""
-        try:
-            return env.get_attr("agent_spec", indices=[0])[0]
-        except AttributeError:
-            return None
 
     def _setup_model(self) -> None:
-        env_spec = self._agent_spec_of(self.env) if self.env is not None else None
-        check_agent_spec(self.agent_spec, env_spec)
-        self.agent_spec = (
-            self.agent_spec or env_spec or AgentSpec.from_spaces(self.observation_space, self.action_space)
-        )
-        self.policy_kwargs = {**self.policy_kwargs, "agent_spec": self.agent_spec, **self._algorithm_policy_kwargs()}
-        if self.replay_buffer_class is None:
-            self.replay_buffer_class = MultiAgentReplayBuffer
-        if self.n_sub_policies > 1:
-            if not issubclass(self.replay_buffer_class, MultiAgentReplayBuffer):
-                raise ValueError(
-                    "Policy ensembles store the acting sub-policy with every transition: the replay buffer must be "
-                    f"a MultiAgentReplayBuffer (subclass), got {self.replay_buffer_class.__name__}."
-                )
-            self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "n_sub_policies": self.n_sub_policies}
-        critic_input = self.policy_kwargs.get("critic_input", "auto")
-        if issubclass(self.replay_buffer_class, MultiAgentReplayBuffer) and self.policy_class.critic_uses_state(
-            self.agent_spec, critic_input
-        ):
-            self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "state_dim": self.agent_spec.state_dim}
-        # Without an env (a model loaded to predict) a one-transition buffer will do:
-        # _setup_learn builds the full one if the model is given an env and trained.
-        full_size, self.buffer_size = self.buffer_size, self.buffer_size if self.env is not None else 1
-        try:
-            super()._setup_model()
-        finally:
-            self.buffer_size = full_size
+        super()._setup_model()
         self._create_aliases()
         self.temperature_schedule = make_schedule(self.gumbel_temperature)
         if "temperature" not in vars(self):  # a loaded model keeps the temperature it was saved with
@@ -357,13 +314,9 @@ class MADDPG(OffPolicyAlgorithm):
         """Per-agent losses (a critic loss is the mean over the agent's critics); no actor loss when
         ``policy_delay`` skipped every actor update of this call."""
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("train/critic_loss", critic_losses.mean().item())
-        for name, critic_loss in zip(self.agent_spec.names, critic_losses.tolist(), strict=True):
-            self.logger.record(f"train/critic_loss/{name}", critic_loss)
+        self._record_per_agent("train/critic_loss", critic_losses.mean(), critic_losses)
         if actor_losses is not None:
-            self.logger.record("train/actor_loss", actor_losses.mean().item())
-            for name, actor_loss in zip(self.agent_spec.names, actor_losses.tolist(), strict=True):
-                self.logger.record(f"train/actor_loss/{name}", actor_loss)
+            self._record_per_agent("train/actor_loss", actor_losses.mean(), actor_losses)
         if not self.policy.gaussian_exploration:
             self.logger.record("train/temperature", self.temperature)
 
@@ -371,212 +324,26 @@ class MADDPG(OffPolicyAlgorithm):
         """The inferred-policy fit: its loss, and its distance to the true policies, per observing agent."""
         error_name = "inference_kl" if self.agent_spec.discrete else "inference_action_error"
         self.logger.record("train/inference_loss", losses.mean().item())
-        self.logger.record(f"train/{error_name}", errors.mean().item())
         per_observer = errors.view(self.agent_spec.n_agents, -1).mean(dim=1)  # pairs are observer-major
-        for name, error in zip(self.agent_spec.names, per_observer.tolist(), strict=True):
-            self.logger.record(f"train/{error_name}/{name}", error)
+        self._record_per_agent(f"train/{error_name}", errors.mean(), per_observer)
 
     def _on_step(self) -> None:
         self.temperature = self.temperature_schedule(self._current_progress_remaining)
 
-    def _setup_learn(
-        self,
-        total_timesteps: int,
-        callback: MaybeCallback = None,
-        reset_num_timesteps: bool = True,
-        tb_log_name: str = "run",
-        progress_bar: bool = False,
-    ):
-        if reset_num_timesteps or not hasattr(self, "agent_ep_info_buffer"):
-            self.agent_ep_info_buffer: deque[dict[str, Any]] = deque(maxlen=self._stats_window_size)
-        buffer = self.replay_buffer
-        if buffer is not None and buffer.size() == 0 and buffer.buffer_size < max(self.buffer_size // self.n_envs, 1):
-            self.replay_buffer = self.replay_buffer_class(
-                self.buffer_size,
-                self.observation_space,
-                self.action_space,
-                device=self.device,
-                n_envs=self.n_envs,
-                optimize_memory_usage=self.optimize_memory_usage,
-                **self.replay_buffer_kwargs,
-            )
-        result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
-        rollout = self._rollout_sub_policies
-        if self.n_sub_policies > 1 and (reset_num_timesteps or rollout is None or len(rollout) != self.n_envs):
-            self._rollout_sub_policies = self._draw_sub_policies(self.n_envs)
-        return result
-
-    def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
-        super()._update_info_buffer(infos, dones)
-        for info in infos:
-            if "agent_episode_returns" in info:
-                self.agent_ep_info_buffer.append(
-                    {"returns": info["agent_episode_returns"], "metrics": info.get("metrics", {})}
-                )
-
-    def dump_logs(self) -> None:
-        if getattr(self, "agent_ep_info_buffer", None):
-            returns = np.mean([ep["returns"] for ep in self.agent_ep_info_buffer], axis=0)
-            for name, value in zip(self.agent_spec.names, returns, strict=True):
-                self.logger.record(f"rollout/ep_rew_mean/{name}", float(value))
-            for key in self.agent_ep_info_buffer[-1]["metrics"]:
-                values = [ep["metrics"][key] for ep in self.agent_ep_info_buffer if key in ep["metrics"]]
-                self.logger.record(f"rollout/{key}", safe_mean(values))
-        super().dump_logs()
-
-    # -- guards ---------------------------------------------------------------------------------
-    def _store_transition(self, replay_buffer, buffer_action, new_obs, reward, dones, infos) -> None:
-        # One reduction per step: a NaN or inf anywhere makes the sum non-finite (then find the agent).
-        if not math.isfinite(float(new_obs.sum()) + float(reward.sum())) and not (
-            np.isfinite(new_obs).all() and np.isfinite(reward).all()
-        ):
-            agent_has_nan = ~np.isfinite(new_obs).all(axis=(0, 2))
-            which = np.nonzero(agent_has_nan)[0]
-            culprit = f"agent {self.agent_spec.names[which[0]]!r}" if len(which) else "the team reward"
-            raise ValueError(
-                f"A NaN or inf reached the learner from {culprit}. Fix the env, or find the step with "
-                "stable_baselines3.common.vec_env.VecCheckNan."
-            )
-        if self.n_sub_policies > 1:
-            replay_buffer.current_sub_policies = self._rollout_sub_policies
-        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
-        if self.n_sub_policies > 1 and dones.any():
-            # An episode ended: each of its agents draws the sub-policy of the next episode.
-            self._rollout_sub_policies = self._rollout_sub_policies.copy()
-            self._rollout_sub_policies[dones] = self._draw_sub_policies(int(dones.sum()))
-
-    # -- policy ensembles -----------------------------------------------------------------------
-    def _draw_sub_policies(self, n_rows: int) -> np.ndarray:
-        teams = team_index(self.agent_spec.teams) if self.sub_policy_per_team else None
-        return draw_sub_policies(n_rows, self.n_sub_policies, self.agent_spec.n_agents, teams)
-
-    def set_sub_policies(self, indices: int | list[int] | np.ndarray | None) -> None:
-        """Choose the sub-policies :meth:`predict` acts with (policy ensembles).
-
-        :param indices: an int (every agent uses that sub-policy), one index per agent ``(N,)``,
-            or one row per observation ``(n_rows, N)``; ``None`` goes back to drawing: one
-            draw per agent, redrawn for the rows where ``predict``'s ``episode_start`` is set
-            (as ``evaluate_policy`` passes it)
-        """
-        if self.n_sub_policies == 1:
-            raise ValueError("set_sub_policies needs a policy ensemble: create the model with n_sub_policies > 1.")
-        n_agents = self.agent_spec.n_agents
-        self._fixed_sub_policies = (
-            None if indices is None else as_sub_policy_indices(indices, n_agents, self.n_sub_policies)
-        )
-
-    def _sub_policies_for_predict(
-        self, observation: np.ndarray, episode_start: np.ndarray | None, sub_policies: Any
-    ) -> np.ndarray:
-        n_agents = self.agent_spec.n_agents
-        if sub_policies is not None:
-            return as_sub_policy_indices(sub_policies, n_agents, self.n_sub_policies)
-        if self._fixed_sub_policies is not None:
-            return self._fixed_sub_policies
-        n_rows = observation.shape[0] if np.ndim(observation) == 3 else 1
-        drawn = self._drawn_sub_policies
-        if drawn is None or len(drawn) != n_rows:
-            drawn = self._draw_sub_policies(n_rows)
-        elif episode_start is not None and np.any(episode_start):
-            starting = np.asarray(episode_start, dtype=bool).reshape(-1)
-            drawn = drawn.copy()
-            drawn[starting] = self._draw_sub_policies(int(starting.sum()))
-        self._drawn_sub_policies = drawn
-        return drawn
-
-    def predict(
-        self,
-        observation: np.ndarray,
-        state: tuple[np.ndarray, ...] | None = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = False,
-        sub_policies: int | list[int] | np.ndarray | None = None,
-    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
-        """SB3's ``predict``; with policy ensembles each agent acts with one sub-policy.
-
-        :param sub_policies: ensembles: the sub-policy of each agent for this call (an int, ``(N,)``
-            or ``(n_rows, N)``); by default those of :meth:`set_sub_policies`, or drawn ones,
-            redrawn where ``episode_start`` is set
-        """
-        indices = None
-        if self.n_sub_policies > 1:
-            indices = self._sub_policies_for_predict(observation, episode_start, sub_policies)
-        elif sub_policies is not None:
-            raise ValueError("sub_policies needs a policy ensemble: create the model with n_sub_policies > 1.")
-        self._prepare_policy_to_act(indices)
-        return super().predict(observation, state, episode_start, deterministic)
-
     def _prepare_policy_to_act(self, sub_policies: np.ndarray | None) -> None:
-        """What the policy acts with besides the observations: the current (or loaded) temperature of
-        simplex actions and, with ensembles, each agent's sub-policy."""
-        policy = self.policy
-        if sub_policies is not None:
-            policy.sub_policy_indices = th.as_tensor(sub_policies, device=policy.device)
-        policy.temperature = self.temperature
-
-    def _sample_action(
-        self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """SB3's exploration step (``OffPolicyAlgorithm._sample_action``) without ``predict``'s checks.
-
-        The rollout's observations are the env's own, so the per-step conversions and checks of
-        ``predict`` are skipped; the arithmetic is SB3's, in its order (the Box round trip
-        ``scale_action(unscale_action(a))`` included), so a seed gives the same run.
-        """
-        if self.num_timesteps < learning_starts:
-            return super()._sample_action(learning_starts, action_noise, n_envs)
-        # SB3's collect_rollouts puts the policy in evaluation mode once per rollout, not per step.
-        self._prepare_policy_to_act(self._rollout_sub_policies if self.n_sub_policies > 1 else None)
-        policy = self.policy
-        with th.no_grad():
-            actions = policy._predict(th.as_tensor(self._last_obs, device=policy.device), deterministic=False)
-        actions = actions.cpu().numpy().reshape((-1, *self.action_space.shape))
-        if not isinstance(self.action_space, spaces.Box):
-            return actions, actions
-        scaled_action = policy.scale_action(policy.unscale_action(actions))
-        if action_noise is not None:
-            scaled_action = np.clip(scaled_action + action_noise(), -1, 1)
-        return policy.unscale_action(scaled_action), scaled_action
+        """Also the current (or loaded) Gumbel-softmax temperature of simplex actions."""
+        super()._prepare_policy_to_act(sub_policies)
+        self.policy.temperature = self.temperature
 
     # -- saving ---------------------------------------------------------------------------------
     def _excluded_save_params(self) -> list[str]:
-        return [
-            *super()._excluded_save_params(),
-            "actor",
-            "critic",
-            "actor_target",
-            "critic_target",
-            "temperature_schedule",
-            "agent_ep_info_buffer",
-            "_online_params",
-            "_target_params",
-            "_gradient_params",
-            "_rollout_sub_policies",
-            "_drawn_sub_policies",
-            "_fixed_sub_policies",
-        ]
+        networks = ["actor", "critic", "actor_target", "critic_target"]
+        lists = ["_online_params", "_target_params", "_gradient_params"]  # made again by _create_aliases
+        return [*super()._excluded_save_params(), *networks, *lists, "temperature_schedule"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         modules = ["policy", "actor.optimizer", "critic.optimizer"]
         return [*modules, "policy.inferred.optimizer"] if self.infer_policies else modules, []
-
-    def save(
-        self, path: str | pathlib.Path, exclude: list[str] | None = None, include: list[str] | None = None
-    ) -> None:
-        """Save the model atomically (a temporary file renamed into place): a crash never
-        leaves a truncated file where a good checkpoint was."""
-        write_atomically(path, "zip", lambda target: super(MADDPG, self).save(target, exclude, include))
-
-    def save_replay_buffer(self, path: str | pathlib.Path) -> None:
-        write_atomically(path, "pkl", lambda target: super(MADDPG, self).save_replay_buffer(target))
-
-    @classmethod
-    def load(cls, path: str | pathlib.Path, env: GymEnv | None = None, **kwargs: Any):  # type: ignore[override]
-        """Load a model; a model/env mismatch or a corrupt file raises a clear ``ValueError``."""
-        data = read_saved_data(path, kwargs.get("custom_objects"))
-        if env is not None:
-            check_agent_spec(data.get("agent_spec"), cls._agent_spec_of(cls._wrap_env(env, 0)))
-        return super().load(path, env=env, **kwargs)
 
     def learn(
         self: SelfMADDPG,
@@ -587,11 +354,4 @@ class MADDPG(OffPolicyAlgorithm):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfMADDPG:
-        return super().learn(
-            total_timesteps=total_timesteps,
-            callback=callback,
-            log_interval=log_interval,
-            tb_log_name=tb_log_name,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
-        )
+        return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)

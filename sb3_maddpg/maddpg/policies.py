@@ -251,9 +251,9 @@ class MADDPGPolicy(BasePolicy):
             self.feature_dim,
             self.act_dim,
             net_arch,
-            self.activation_fn,
-            state_dim=self.agent_spec.state_dim if self.uses_state else None,
             n_critics=self.n_critics,
+            activation_fn=self.activation_fn,
+            state_dim=self.agent_spec.state_dim if self.uses_state else None,
             share_parameters=self.share_parameters,
             branch_size=self.critic_branch_size,
         )
