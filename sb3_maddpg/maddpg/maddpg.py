@@ -13,6 +13,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from torch import nn
 
+from sb3_maddpg.common import validation
 from sb3_maddpg.common.batched import clip_grad_norm_per_member
 from sb3_maddpg.common.ensembles import sub_policy_mean
 from sb3_maddpg.common.gumbel import check_estimator
@@ -125,6 +126,7 @@ class MADDPG(MultiAgentOffPolicyAlgorithm):
         policy_delay: int = 1,
         _init_setup_model: bool = True,
     ) -> None:
+        validation.check_algorithm_arguments(locals())
         if isinstance(learning_rate, str):
             learning_rate = make_schedule(learning_rate)
         super().__init__(
@@ -184,6 +186,7 @@ class MADDPG(MultiAgentOffPolicyAlgorithm):
     def _setup_model(self) -> None:
         super()._setup_model()
         self._create_aliases()
+        validation.check_action_noise(self.action_noise, self.policy.gaussian_exploration, self.action_space)
         self.temperature_schedule = make_schedule(self.gumbel_temperature)
         if "temperature" not in vars(self):  # a loaded model keeps the temperature it was saved with
             self.temperature = self.temperature_schedule(1.0)
@@ -354,4 +357,5 @@ class MADDPG(MultiAgentOffPolicyAlgorithm):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfMADDPG:
+        validation.check_learn_arguments(total_timesteps, log_interval)
         return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
