@@ -97,3 +97,20 @@ def test_vecnormalize_scales_agent_rewards_like_the_team_reward(tmp_path):
     batch = buffer.sample(1, env=venv)
     assert th.allclose(batch.agent_rewards[0], th.tensor([1.0, 2.0, -1.0]), atol=1e-4)
     assert th.allclose(batch.rewards[0], th.tensor([1.0]), atol=1e-4)
+
+
+@pytest.mark.parametrize("optimize_memory_usage", [False, True])
+def test_a_sample_without_the_team_fields_draws_the_same_transitions(optimize_memory_usage):
+    kwargs = dict(device="cpu", n_envs=3, optimize_memory_usage=optimize_memory_usage)
+    if optimize_memory_usage:
+        kwargs["handle_timeout_termination"] = False
+    buffer = MultiAgentReplayBuffer(50, OBS, ACT, **kwargs)
+    _fill(buffer, 20, 3)
+    np.random.seed(0)
+    full = buffer.sample(16)
+    np.random.seed(0)
+    agents_only = buffer.sample(16, team=False)
+    assert agents_only.rewards is None and agents_only.dones is None and full.rewards is not None
+    for name in ("observations", "actions", "next_observations", "agent_rewards", "agent_dones"):
+        assert th.equal(getattr(agents_only, name), getattr(full, name)), name
+    assert "_sample_team" not in vars(buffer)  # nothing of the call is kept (or saved with the buffer)

@@ -16,13 +16,14 @@ class MultiAgentReplayBufferSamples(NamedTuple):
 
     ``dones`` and ``rewards`` are the team's (``(B, 1)``), as in SB3; ``agent_dones`` say
     whether each agent's value must not be bootstrapped (a termination, never a time limit).
+    ``sample(..., team=False)`` leaves the team's two ``None``: MADDPG's update reads only the agents'.
     """
 
     observations: th.Tensor  # (B, N, obs_dim)
     actions: th.Tensor  # (B, N * act_dim) continuous, (B, N) discrete indices
     next_observations: th.Tensor  # (B, N, obs_dim)
-    dones: th.Tensor  # (B, 1)
-    rewards: th.Tensor  # (B, 1)
+    dones: th.Tensor | None  # (B, 1)
+    rewards: th.Tensor | None  # (B, 1)
     agent_rewards: th.Tensor  # (B, N)
     agent_dones: th.Tensor  # (B, N)
     states: th.Tensor | None  # (B, state_dim), the env's global state, when stored
@@ -135,6 +136,22 @@ class MultiAgentReplayBuffer(ReplayBuffer):
             self.sub_policies[pos] = self.current_sub_policies
         super().add(obs, next_obs, action, reward, done, infos)
 
+    def sample(
+        self, batch_size: int, env: VecNormalize | None = None, team: bool = True
+    ) -> MultiAgentReplayBufferSamples:
+        """SB3's uniform sample.
+
+        :param batch_size: transitions to draw
+        :param env: the ``VecNormalize`` whose statistics normalise observations and rewards
+        :param team: also the team's ``rewards`` and ``dones`` (``False``: ``None``, less work per update)
+        """
+        # SB3's sample draws the indices and calls _get_samples, which reads this flag; it is never kept.
+        self._sample_team = team
+        try:
+            return super().sample(batch_size, env)
+        finally:
+            del self._sample_team
+
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> MultiAgentReplayBufferSamples:
         # Re-implemented whole: SB3 draws the env indices inside, and every extra array needs the same ones.
         # The global generator, as in SB3: its seed is set by the algorithm's `seed`.
@@ -146,17 +163,22 @@ class MultiAgentReplayBuffer(ReplayBuffer):
         # VecNormalize scales the team reward; the same scale serves each agent's reward.
         if env is not None and env.norm_reward:
             check_reward_scale(self.rewards[batch_inds, env_indices], self.agent_rewards[batch_inds, env_indices])
+        observations = self._normalize_obs(self.observations[batch_inds, env_indices], env)
+        dones = rewards = None
+        if getattr(self, "_sample_team", True):
+            dones = (self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])).reshape(-1, 1)
+            rewards = self._normalize_reward(self.rewards[batch_inds, env_indices].reshape(-1, 1), env)
         data = (
-            self._normalize_obs(self.observations[batch_inds, env_indices], env),
+            observations,
             self.actions[batch_inds, env_indices],
             self._normalize_obs(next_obs, env),
-            (self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])).reshape(-1, 1),
-            self._normalize_reward(self.rewards[batch_inds, env_indices].reshape(-1, 1), env),
+            dones,
+            rewards,
             self._normalize_reward(self.agent_rewards[batch_inds, env_indices], env),
             self.agent_dones[batch_inds, env_indices],
         )
         # Fancy indexing made every array afresh: the tensors can share their memory instead of copying it.
-        tensors = tuple(self.to_torch(array, copy=False) for array in data)
+        tensors = tuple(None if array is None else self.to_torch(array, copy=False) for array in data)
         states = next_states = sub_policies = None
         if self.state_dim is not None:
             states = self.to_torch(self.states[batch_inds, env_indices], copy=False)

@@ -90,7 +90,7 @@ def check_agent_spec(saved: AgentSpec | None, current: AgentSpec | None) -> None
     elif saved.names != current.names:
         problem = f"the agent names differ ({list(saved.names)} vs {list(current.names)})"
     else:
-        return  # only team labels or the state size differ: the networks still fit
+        return  # only the team labels differ: the networks still fit
     raise ValueError(
         f"This model does not fit the env: {problem}.\n  model: {saved.describe()}\n  env:   {current.describe()}\n"
         "Use the env the model was trained on (same scenario and agent count), or train a new model."

@@ -20,8 +20,11 @@ from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.type_aliases import TrainFreq
 
 from sb3_maddpg.common.buffers import MultiAgentReplayBuffer
+from sb3_maddpg.common.gumbel import check_estimator
 from sb3_maddpg.common.schedules import make_schedule
 
+#: SB3's action noises that ``noise_type`` names.
+NOISE_TYPES = ("normal", "ornstein-uhlenbeck")
 #: The remaining-progress values at which a schedule is evaluated when it is given.
 SCHEDULE_PROBES = tuple(np.linspace(1.0, 0.0, 21).tolist())
 
@@ -236,6 +239,31 @@ def check_algorithm_arguments(arguments: Mapping[str, Any]) -> None:
     check_number("target_policy_noise", a["target_policy_noise"], "a finite noise std >= 0 (0: none, the paper)")
     check_number("target_noise_clip", a["target_noise_clip"], "a finite bound >= 0")
     check_number("inference_entropy_weight", a["inference_entropy_weight"], "a weight >= 0", 0)
+
+
+def check_algorithm_options(arguments: Mapping[str, Any]) -> None:
+    """Check the options MADDPG adds to SB3's (estimator, noise type, ensembles, TD3's options), once SB3's
+    constructor has checked its own; the caller passes its ``locals()``.
+
+    :raises ValueError: naming the bad option, its value, and what would work
+    """
+    a = arguments
+    try:
+        check_estimator(a["gumbel_estimator"], a["gumbel_estimator_kwargs"])
+    except ValueError as error:
+        raise ValueError(f"gumbel_estimator / gumbel_estimator_kwargs: {error}") from None
+    if a["noise_type"] not in NOISE_TYPES:
+        raise ValueError(f"noise_type must be one of {NOISE_TYPES}, got {a['noise_type']!r}.")
+    n_sub_policies, policy_delay = a["n_sub_policies"], a["policy_delay"]
+    if int(n_sub_policies) != n_sub_policies or n_sub_policies < 1:
+        raise ValueError(f"n_sub_policies must be a positive integer (1: no ensemble), got {n_sub_policies!r}.")
+    if int(policy_delay) != policy_delay or policy_delay < 1:
+        raise ValueError(f"policy_delay must be a positive integer (1: no delay), got {policy_delay!r}.")
+    if a["target_policy_noise"] < 0 or a["target_noise_clip"] < 0:
+        raise ValueError(
+            f"target_policy_noise and target_noise_clip must be >= 0, got {a['target_policy_noise']!r} and "
+            f"{a['target_noise_clip']!r}."
+        )
 
 
 def check_learn_arguments(total_timesteps: Any, log_interval: Any) -> None:

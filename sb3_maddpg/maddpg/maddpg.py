@@ -16,14 +16,12 @@ from torch import nn
 from sb3_maddpg.common import validation
 from sb3_maddpg.common.batched import clip_grad_norm_per_member
 from sb3_maddpg.common.ensembles import sub_policy_mean
-from sb3_maddpg.common.gumbel import check_estimator
 from sb3_maddpg.common.off_policy_algorithm import MultiAgentOffPolicyAlgorithm
 from sb3_maddpg.common.schedules import make_schedule
 from sb3_maddpg.envs.joint_env import AgentSpec
 from sb3_maddpg.maddpg.policies import MADDPGPolicy
 
 SelfMADDPG = TypeVar("SelfMADDPG", bound="MADDPG")
-NOISE_TYPES = ("normal", "ornstein-uhlenbeck")
 
 
 class MADDPG(MultiAgentOffPolicyAlgorithm):
@@ -154,21 +152,7 @@ class MADDPG(MultiAgentOffPolicyAlgorithm):
             supported_action_spaces=(spaces.Box, spaces.MultiDiscrete),
             support_multi_env=True,
         )
-        try:
-            check_estimator(gumbel_estimator, gumbel_estimator_kwargs)
-        except ValueError as error:
-            raise ValueError(f"gumbel_estimator / gumbel_estimator_kwargs: {error}") from None
-        if noise_type not in NOISE_TYPES:
-            raise ValueError(f"noise_type must be one of {NOISE_TYPES}, got {noise_type!r}.")
-        if int(n_sub_policies) != n_sub_policies or n_sub_policies < 1:
-            raise ValueError(f"n_sub_policies must be a positive integer (1: no ensemble), got {n_sub_policies!r}.")
-        if int(policy_delay) != policy_delay or policy_delay < 1:
-            raise ValueError(f"policy_delay must be a positive integer (1: no delay), got {policy_delay!r}.")
-        if target_policy_noise < 0 or target_noise_clip < 0:
-            raise ValueError(
-                f"target_policy_noise and target_noise_clip must be >= 0, got {target_policy_noise!r} and "
-                f"{target_noise_clip!r}."
-            )
+        validation.check_algorithm_options(locals())
         self.target_policy_noise, self.target_noise_clip = target_policy_noise, target_noise_clip
         self.policy_delay = int(policy_delay)
         self.exploration_noise, self.noise_type = exploration_noise, noise_type
@@ -236,7 +220,7 @@ class MADDPG(MultiAgentOffPolicyAlgorithm):
         critic_losses, actor_losses, inference_losses, inference_errors = [], [], [], []
         for _ in range(gradient_steps):
             self._n_updates += 1
-            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env, team=False)
             features, next_features = policy.features(data.observations), policy.features(data.next_observations)
             context = self.critic.context(features.detach(), data.states)
             actions = policy.buffer_actions(data.actions)  # (B, N, A)
