@@ -118,25 +118,15 @@ class ObservationAutoencoder(nn.Module):
 
     :param obs_dim: observation size
     :param latent_dim: latent size
-    :param hidden_dims: the encoder's widths between input and latent (the decoder reverses them)
-    :param negative_slope: LeakyReLU slope
-    :param input_shift: per-value shift of the input normalisation (default none)
-    :param input_scale: per-value scale of the input normalisation (default none)
+    :param encoder_options: :class:`ObservationEncoder`'s ``hidden_dims`` (the decoder reverses them),
+        ``negative_slope`` (the decoder's too), ``input_shift`` and ``input_scale``
     """
 
-    def __init__(
-        self,
-        obs_dim: int,
-        latent_dim: int = 10,
-        hidden_dims: Sequence[int] = DEFAULT_HIDDEN_DIMS,
-        negative_slope: float = 0.01,
-        input_shift: np.ndarray | th.Tensor | None = None,
-        input_scale: np.ndarray | th.Tensor | None = None,
-    ) -> None:
+    def __init__(self, obs_dim: int, latent_dim: int = 10, **encoder_options: Any) -> None:
         super().__init__()
-        self.encoder = ObservationEncoder(obs_dim, latent_dim, hidden_dims, negative_slope, input_shift, input_scale)
-        hidden = self.encoder.hidden_dims
-        self.decoder = _mlp([self.encoder.latent_dim, *reversed(hidden), self.encoder.in_dim], negative_slope)
+        self.encoder = ObservationEncoder(obs_dim, latent_dim, **encoder_options)
+        sizes = [self.encoder.latent_dim, *reversed(self.encoder.hidden_dims), self.encoder.in_dim]
+        self.decoder = _mlp(sizes, self.encoder.negative_slope)
         #: per-epoch losses of the last training ({"train_loss": [...], "test_loss": [...]}), saved with the model
         self.history: dict[str, list[float]] = {}
 

@@ -288,7 +288,14 @@ def _new_autoencoder(
         scale = np.where(train_rows.std(axis=0) > 1e-6, train_rows.std(axis=0), 1.0)
     with th.random.fork_rng(devices=[]):
         th.manual_seed(int(th.randint(2**62, (1,), generator=generator)))
-        return ObservationAutoencoder(train_rows.shape[1], latent_dim, hidden_dims, negative_slope, shift, scale)
+        return ObservationAutoencoder(
+            train_rows.shape[1],
+            latent_dim,
+            hidden_dims=hidden_dims,
+            negative_slope=negative_slope,
+            input_shift=shift,
+            input_scale=scale,
+        )
 
 
 def _train_epoch(
