@@ -239,11 +239,11 @@ def check_algorithm_arguments(arguments: Mapping[str, Any]) -> None:
     check_number("target_policy_noise", a["target_policy_noise"], "a finite noise std >= 0 (0: none, the paper)")
     check_number("target_noise_clip", a["target_noise_clip"], "a finite bound >= 0")
     check_number("inference_entropy_weight", a["inference_entropy_weight"], "a weight >= 0", 0)
+    check_algorithm_options(a)
 
 
 def check_algorithm_options(arguments: Mapping[str, Any]) -> None:
-    """Check the options MADDPG adds to SB3's (estimator, noise type, ensembles, TD3's options), once SB3's
-    constructor has checked its own; the caller passes its ``locals()``.
+    """Check the options MADDPG adds to SB3's: the estimator, the noise type, ensembles and TD3's options.
 
     :raises ValueError: naming the bad option, its value, and what would work
     """

@@ -152,7 +152,6 @@ class MADDPG(MultiAgentOffPolicyAlgorithm):
             supported_action_spaces=(spaces.Box, spaces.MultiDiscrete),
             support_multi_env=True,
         )
-        validation.check_algorithm_options(locals())
         self.target_policy_noise, self.target_noise_clip = target_policy_noise, target_noise_clip
         self.policy_delay = int(policy_delay)
         self.exploration_noise, self.noise_type = exploration_noise, noise_type
@@ -166,7 +165,6 @@ class MADDPG(MultiAgentOffPolicyAlgorithm):
             self._setup_model()
 
     # -- set-up -------------------------------------------------------------------------------
-
     def _setup_model(self) -> None:
         super()._setup_model()
         self._create_aliases()
