@@ -1,8 +1,9 @@
 """Models saved before the networks became actor and critic classes still load, every tensor in place.
 
-The files in tests/data were written by sb3-maddpg at commit 4233af8, where the actor's layers were
-``actor.0.weight`` (now ``actor.mu.0.weight``), the critic's ``critic.0.weight`` (now ``critic.qf.0.weight``)
-and the inferred policies' ``inferred.0.weight`` (now ``inferred.net.0.weight``).
+The files in tests/data were written by sb3-maddpg at commit 4233af8 (so they load through the
+allow_pickle opt-in), where the actor's layers were ``actor.0.weight`` (now ``actor.mu.0.weight``), the
+critic's ``critic.0.weight`` (now ``critic.qf.0.weight``) and the inferred policies'
+``inferred.0.weight`` (now ``inferred.net.0.weight``).
 """
 
 import io
@@ -41,7 +42,7 @@ def test_models_saved_with_unnested_layers_load_every_tensor(algo, name, env_id,
 
     saved = _saved_policy_tensors(DATA / name)
     assert any(re.match(r"(actor|critic)\.\d", key) for key in saved)  # the old layout, really
-    model = algo.load(DATA / name, env=gym.make(env_id, **env_kwargs))
+    model = algo.load(DATA / name, env=gym.make(env_id, **env_kwargs), allow_pickle=True)  # files of 0.1.0 pickle
     loaded = model.policy.state_dict()
     assert set(loaded) == {_today_key(key) for key in saved}
     for key, tensor in saved.items():
