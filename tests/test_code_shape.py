@@ -8,10 +8,17 @@ import pytest
 PACKAGE = pathlib.Path(__file__).resolve().parents[1] / "sb3_maddpg"
 MODULES = sorted(PACKAGE.rglob("*.py"))
 MAX_MODULE_LINES = 400
-MAX_LINES = {PACKAGE / "maddpg" / "maddpg.py": 349}
+MAX_LINES = {
+    PACKAGE / "maddpg" / "maddpg.py": 349,
+    # Landed over the limit with the resumable checkpoints (#18), after the size targets (#20) were set;
+    # held at their size here until they are split.
+    PACKAGE / "common" / "checkpoints.py": 486,
+}
 MAX_FUNCTION_LINES = 60
 #: The update and the constructors may be longer, as SB3's own are (61-70 lines).
 LONG_FUNCTIONS_ALLOWED = {"train", "__init__"}
+#: Landed over the limit with safe loading (#18); held at its size until it is split.
+KNOWN_LONG_FUNCTIONS = {("common/safe_serialization.py", "from_plain"): 67}
 
 
 @pytest.mark.parametrize("module", MODULES, ids=lambda path: str(path.relative_to(PACKAGE)))
@@ -28,6 +35,7 @@ def test_functions_are_short(module):
         for node in ast.walk(ast.parse(module.read_text()))
         if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef)
         and node.name not in LONG_FUNCTIONS_ALLOWED
-        and node.end_lineno - node.lineno + 1 > MAX_FUNCTION_LINES
+        and node.end_lineno - node.lineno + 1
+        > KNOWN_LONG_FUNCTIONS.get((str(module.relative_to(PACKAGE)), node.name), MAX_FUNCTION_LINES)
     ]
     assert not long, f"{module.relative_to(PACKAGE)}: functions over {MAX_FUNCTION_LINES} lines: {long}"

@@ -80,6 +80,12 @@ class MADDPGPolicy(BasePolicy):
 
     #: The critics' class: centralised (MADDPG) or local to each agent (IDDPG's ``LocalCritic``).
     critic_class: type[CentralisedCritic] = CentralisedCritic
+    #: Whether each critic sees every agent: its :attr:`critic_class`'s, readable on the class.
+    centralised_critic: bool = CentralisedCritic.centralised
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        cls.centralised_critic = cls.critic_class.centralised
 
     def __init__(
         self,
@@ -155,7 +161,7 @@ class MADDPGPolicy(BasePolicy):
             raise ValueError(f"n_critics must be a positive integer (2: clipped double-Q), got {self.n_critics!r}.")
         if self.simplex_actions:
             self._check_simplex_actions()
-        if self.infer_policies and not self.critic_class.centralised:
+        if self.infer_policies and not self.centralised_critic:
             raise ValueError(
                 "infer_policies=True replaces the other agents' policies in a centralised critic's target; "
                 f"{type(self).__name__}'s critics see only their own agent. Use MADDPG for inferred policies."
@@ -191,11 +197,7 @@ class MADDPGPolicy(BasePolicy):
                 "critic_input='state' but the env offers no global state (no state_space/state()): "
                 "use critic_input='observations'."
             )
-        return cls.critic_class.centralised and (critic_input == "state" or (critic_input == "auto" and has_state))
-
-    @property
-    def centralised_critic(self) -> bool:
-        return self.critic_class.centralised
+        return cls.centralised_critic and (critic_input == "state" or (critic_input == "auto" and has_state))
 
     @property
     def uses_state(self) -> bool:
