@@ -17,8 +17,8 @@ MAX_LINES = {
 MAX_FUNCTION_LINES = 60
 #: The update and the constructors may be longer, as SB3's own are (61-70 lines).
 LONG_FUNCTIONS_ALLOWED = {"train", "__init__"}
-#: Landed over the limit with safe loading (#18); held at its size until it is split.
-KNOWN_LONG_FUNCTIONS = {("common/safe_serialization.py", "from_plain"): 67}
+#: Landed over the limit with safe loading (#18) and the batched MPE (#17); held at their sizes until split.
+KNOWN_LONG_FUNCTIONS = {("common/safe_serialization.py", "from_plain"): 67, ("common/vec_env.py", "make_vec_env"): 70}
 
 
 @pytest.mark.parametrize("module", MODULES, ids=lambda path: str(path.relative_to(PACKAGE)))
