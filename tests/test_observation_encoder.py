@@ -6,7 +6,8 @@ import pytest
 import torch as th
 
 from sb3_maddpg import IDDPG, MADDPG
-from sb3_maddpg.common.autoencoder import LatentEncoder, collect_observations, train_autoencoder
+from sb3_maddpg.common.autoencoder import LatentEncoder
+from sb3_maddpg.common.autoencoder_training import collect_observations, train_autoencoder
 
 ROVER = "sb3_maddpg/RoverDomain-v0"
 FAST = dict(learning_starts=50, batch_size=32, buffer_size=2000, seed=0)
@@ -26,7 +27,7 @@ def test_frozen_encoder_round_trips_through_save_and_load(tmp_path, encoder_file
     encoder = LatentEncoder(**LatentEncoder.kwargs_from_file(encoder_file, frozen=True))
     before = {k: v.clone() for k, v in encoder.state_dict().items()}
     model = algo("MlpPolicy", ROVER, policy_kwargs=dict(observation_encoder=encoder), **FAST).learn(120)
-    assert model.policy.actor[0].weight.shape[1] == 10  # actors read the 10 latents, not 40 values
+    assert model.policy.actor.mu[0].weight.shape[1] == 10  # actors read the 10 latents, not 40 values
     for key, value in model.policy.observation_encoder.state_dict().items():
         assert th.equal(value, before[key]), "a frozen encoder must not change"
     model.save(tmp_path / "m")

@@ -36,10 +36,12 @@ from sb3_maddpg.iddpg import IDDPG
 from sb3_maddpg.iddpg.policies import IDDPGPolicy
 from sb3_maddpg.maddpg import MADDPG
 from sb3_maddpg.maddpg.policies import MADDPGPolicy
+from sb3_maddpg.matd3 import MATD3
+from sb3_maddpg.matd3.policies import MATD3Policy
 from sb3_maddpg.zoo import samplers
 
 #: ``--algo`` name -> algorithm class
-ZOO_ALGOS: dict[str, type[MADDPG]] = {"maddpg": MADDPG, "iddpg": IDDPG}
+ZOO_ALGOS: dict[str, type[MADDPG]] = {"maddpg": MADDPG, "iddpg": IDDPG, "matd3": MATD3}
 
 HYPERPARAMS_DIR = pathlib.Path(__file__).parent / "hyperparams"
 
@@ -60,6 +62,8 @@ def yaml_namespace() -> dict[str, Any]:
         "IDDPG": IDDPG,
         "MADDPGPolicy": MADDPGPolicy,
         "IDDPGPolicy": IDDPGPolicy,
+        "MATD3": MATD3,
+        "MATD3Policy": MATD3Policy,
         "MultiAgentReplayBuffer": MultiAgentReplayBuffer,
         "LatentEncoder": LatentEncoder,
     }
@@ -191,7 +195,9 @@ def register(playback: bool = False) -> None:
     for name, algo_class in ZOO_ALGOS.items():
         algos[name] = _PlaybackLoader(algo_class) if playback else _ZooAlgo(algo_class)
     samplers_table.update(maddpg=samplers.sample_maddpg_params, iddpg=samplers.sample_iddpg_params)
+    samplers_table["matd3"] = samplers.sample_matd3_params
     converters_table.update(maddpg=samplers.convert_maddpg_params, iddpg=samplers.convert_iddpg_params)
+    converters_table["matd3"] = samplers.convert_maddpg_params
     from sb3_maddpg.common.vec_env import use_batched_envs_in_rl_zoo3
 
     use_batched_envs_in_rl_zoo3()  # YAML n_envs: 16 gets one batched VecEnv where the id has one
