@@ -10,9 +10,6 @@ MODULES = sorted(PACKAGE.rglob("*.py"))
 MAX_MODULE_LINES = 400
 MAX_LINES = {
     PACKAGE / "maddpg" / "maddpg.py": 349,
-    # Landed over the limit with the resumable checkpoints (#18), after the size targets (#20) were set;
-    # held at their size here until they are split.
-    PACKAGE / "common" / "checkpoints.py": 486,
 }
 MAX_FUNCTION_LINES = 60
 #: The update and the constructors may be longer, as SB3's own are (61-70 lines).

@@ -34,7 +34,6 @@ import weakref
 import zipfile
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
@@ -42,8 +41,14 @@ from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.type_aliases import MaybeCallback
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecNormalize
+from stable_baselines3.common.vec_env import VecNormalize
 
+from sb3_maddpg.common.episodes import (
+    add_episode_recorders,
+    base_vec_env,
+    generator_state,
+    set_generator_state,
+)
 from sb3_maddpg.common.persistence import remove_stale_temporaries, save_model, with_suffix
 from sb3_maddpg.common.safe_serialization import MANIFEST_MEMBER, from_plain, to_plain
 
@@ -52,140 +57,6 @@ RESUME_MEMBER = "sb3_maddpg_resume.json"
 #: Resumed models' action noise as saved (SB3's learn() resets the model's own).
 _RESUMED_NOISE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _STEPS = re.compile(r"_(\d+)_steps\.zip$")
-
-
-# -- env state: the episode so far ------------------------------------------------------------------
-def _generators(root: Any, max_depth: int = 8) -> dict[str, Any]:
-    """Every NumPy generator reachable from ``root`` through attributes, lists and dicts, by path."""
-    found: dict[str, Any] = {}
-    seen: set[int] = set()
-
-    def visit(value: Any, path: str, depth: int) -> None:
-        if isinstance(value, (np.random.Generator, np.random.RandomState)):
-            found.setdefault(path, value)
-            return
-        if depth > max_depth or id(value) in seen or isinstance(value, (np.ndarray, th.Tensor, th.nn.Module, type)):
-            return
-        if isinstance(value, (str, bytes, int, float, bool)) or value is None:
-            return
-        seen.add(id(value))
-        if isinstance(value, dict):
-            items = [(f"{path}[{key!r}]", item) for key, item in value.items() if isinstance(key, (str, int))]
-        elif isinstance(value, (list, tuple)):
-            items = [(f"{path}[{i}]", item) for i, item in enumerate(value)]
-        elif hasattr(value, "__dict__"):
-            items = [(f"{path}.{name}", item) for name, item in vars(value).items()]
-        else:
-            return
-        for item_path, item in items:
-            visit(item, item_path, depth + 1)
-
-    visit(root, "env", 0)
-    return found
-
-
-def _generator_state(generator: Any) -> Any:
-    if isinstance(generator, np.random.Generator):
-        return generator.bit_generator.state
-    return generator.get_state(legacy=False)
-
-
-def _set_generator_state(generator: Any, state: Any) -> None:
-    if isinstance(generator, np.random.Generator):
-        generator.bit_generator.state = state
-    else:
-        generator.set_state(state)
-
-
-class EpisodeRecorder(gym.Wrapper):
-    """Records what rebuilds the env's state: its generators' states before the last reset, that
-    reset's seed, and the actions since. :meth:`replay_episode` replays them on a fresh env.
-
-    :class:`ResumableCheckpointCallback` and :func:`resume` add it to the envs of a
-    ``DummyVecEnv`` themselves; with a ``SubprocVecEnv`` pass ``wrapper_class=EpisodeRecorder``
-    to ``make_vec_env`` (else a resumed env starts a new episode, and the run is not exact).
-
-    :param env: the env
-    :param seed: the seed of the reset that began the current episode (when the recorder is added
-        after it)
-    :param max_actions: stop recording an episode longer than this (an env without a time limit):
-        it is then not replayed, and a run resumed in it is not exact
-    """
-
-    def __init__(self, env: gym.Env, seed: int | None = None, max_actions: int = 100_000) -> None:
-        super().__init__(env)
-        self.max_actions = max_actions
-        self.record: dict[str, Any] = {"seed": seed, "generators": None, "actions": []}
-
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        generators = {path: _generator_state(g) for path, g in _generators(self.env).items()}
-        self.record = {"seed": seed, "options": options, "generators": generators, "actions": []}
-        return self.env.reset(seed=seed, options=options)
-
-    def step(self, action: Any):
-        actions = self.record["actions"]
-        if actions is not None:
-            actions.append(np.array(action, copy=True))
-            if len(actions) > self.max_actions:
-                self.record["actions"] = None
-        return self.env.step(action)
-
-    def episode_record(self) -> dict[str, Any]:
-        """The record in plain data (see :mod:`~sb3_maddpg.common.safe_serialization`)."""
-        return to_plain(self.record)
-
-    def replay_episode(self, record: dict[str, Any]) -> tuple[np.ndarray, bool]:
-        """Rebuild the recorded episode's state: reset as recorded, then take its actions.
-
-        :param record: an :meth:`episode_record`
-        :return: the observation reached, and whether it was replayed: a record that cannot be
-            (an unseeded episode that began before the recorder was added, or one too long to
-            record) gives a fresh episode instead
-        """
-        record = from_plain(record)
-        if (record["seed"] is None and record["generators"] is None) or record["actions"] is None:
-            return self.reset()[0], False
-        self.env.reset(seed=0 if record["seed"] is None else record["seed"])  # creates the generators
-        generators = _generators(self.env)
-        for path, state in (record["generators"] or {}).items():
-            if path in generators:
-                _set_generator_state(generators[path], state)
-        obs, _ = self.reset(seed=record["seed"], options=record.get("options"))
-        for action in record["actions"]:
-            obs, *_ = self.step(action)
-        return obs, True
-
-
-def _base_vec_env(env: VecEnv) -> VecEnv:
-    while isinstance(env, VecEnvWrapper):
-        env = env.venv
-    return env
-
-
-def add_episode_recorders(model: BaseAlgorithm) -> bool:
-    """Make every env of ``model`` record its episode (see :class:`EpisodeRecorder`).
-
-    A ``DummyVecEnv``'s envs are wrapped in place; the current episode of each is the one its
-    seeded reset began (SB3 seeds env ``i`` with ``seed + i``). Other VecEnvs must have been made
-    with the recorder.
-
-    :return: whether every env records its episode
-    """
-    venv = _base_vec_env(model.get_env())
-    if isinstance(venv, DummyVecEnv):
-        for i, env in enumerate(venv.envs):
-            if not _find_recorder(env):
-                venv.envs[i] = EpisodeRecorder(env, None if model.seed is None else model.seed + i)
-        return True
-    return all(venv.env_is_wrapped(EpisodeRecorder))
-
-
-def _find_recorder(env: gym.Env) -> EpisodeRecorder | None:
-    while isinstance(env, gym.Wrapper):
-        if isinstance(env, EpisodeRecorder):
-            return env
-        env = env.env
-    return None
 
 
 # -- the resume state ---------------------------------------------------------------------------------
@@ -205,7 +76,7 @@ def _set_vec_normalize_state(env: VecNormalize, state: dict[str, Any]) -> None:
 
 def resume_state(model: BaseAlgorithm) -> dict[str, Any]:
     """What a checkpoint holds besides the model file: RNG states, env records, VecNormalize's statistics."""
-    records = _base_vec_env(model.get_env()).env_method("episode_record") if add_episode_recorders(model) else None
+    records = base_vec_env(model.get_env()).env_method("episode_record") if add_episode_recorders(model) else None
     state: dict[str, Any] = {
         "num_timesteps": model.num_timesteps,
         "n_updates": model._n_updates,
@@ -214,7 +85,7 @@ def resume_state(model: BaseAlgorithm) -> dict[str, Any]:
         "numpy_random": to_plain(np.random.get_state(legacy=False)),  # noqa: NPY002 - SB3 uses the global one
         "torch_random": to_plain(th.get_rng_state()),
         "torch_cuda_random": to_plain(th.cuda.get_rng_state_all()) if th.cuda.is_available() else None,
-        "action_space_random": _generator_state(model.action_space.np_random),
+        "action_space_random": generator_state(model.action_space.np_random),
         "env_episodes": records,
         "rollout_sub_policies": to_plain(getattr(model, "_rollout_sub_policies", None)),
     }
@@ -231,12 +102,12 @@ def _restore_random_states(model: BaseAlgorithm, state: dict[str, Any]) -> None:
     th.set_rng_state(from_plain(state["torch_random"]))
     if state.get("torch_cuda_random") is not None and th.cuda.is_available():
         th.cuda.set_rng_state_all(from_plain(state["torch_cuda_random"]))
-    _set_generator_state(model.action_space.np_random, state["action_space_random"])
+    set_generator_state(model.action_space.np_random, state["action_space_random"])
 
 
 def _replay_envs(model: BaseAlgorithm, records: list[dict[str, Any]] | None) -> None:
     """Bring each env to its checkpointed state; warn where that cannot be exact."""
-    venv = _base_vec_env(model.get_env())
+    venv = base_vec_env(model.get_env())
     if records is None or not add_episode_recorders(model) or len(records) != venv.num_envs:
         warnings.warn(
             "The checkpoint has no episode record of every env (a VecEnv made without EpisodeRecorder, or "

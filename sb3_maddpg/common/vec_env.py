@@ -305,7 +305,7 @@ def _zoo_make_vec_env(env_id: str, sb3_make: Callable[..., VecEnv], env_fn: Any,
 
     One env stays SB3's single env: the batch gains nothing there, and a one-env command-line run
     keeps the bits it had before batched envs existed (and resumes bit-identically, see
-    :class:`~sb3_maddpg.common.checkpoints.EpisodeRecorder`).
+    :class:`~sb3_maddpg.common.episodes.EpisodeRecorder`).
     """
     batchable = (
         kwargs.get("n_envs", 1) > 1
