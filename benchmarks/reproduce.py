@@ -8,7 +8,7 @@
 ``--merge`` joins the CSVs of runs made in separate processes (one seed each, say) into one
 ``--out/<experiment>/`` (the cross-play rows and scores too) and redraws the plots over all their seeds.
 
-Each run trains MADDPG and IDDPG with the same seeds, budget and hyperparameters, evaluates
+Each run trains MADDPG and IDDPG (and MATD3 with ``--algos``) with the same seeds, budget and hyperparameters, evaluates
 the paper's metrics every ``--eval-every`` steps (20 episodes) and at the end (100 episodes,
 deterministic policies, the same start states for every policy), and writes under
 ``--out/<experiment>/``:
@@ -45,7 +45,7 @@ import numpy as np
 import torch as th
 
 import sb3_maddpg  # noqa: F401
-from sb3_maddpg import IDDPG, MADDPG
+from sb3_maddpg import IDDPG, MADDPG, MATD3
 from sb3_maddpg.common.callbacks import MetricsEvalCallback
 from sb3_maddpg.common.evaluation import RandomPolicy, evaluate_agents
 from sb3_maddpg.zoo.presets import FAST_HYPERPARAMS, PAPER_HYPERPARAMS, TD3_OPTIONS
@@ -53,7 +53,9 @@ from sb3_maddpg.zoo.presets import FAST_HYPERPARAMS, PAPER_HYPERPARAMS, TD3_OPTI
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-ALGOS = {"MADDPG": MADDPG, "IDDPG": IDDPG}
+#: MATD3 (twin critics, target smoothing, delayed actors by default) runs only when ``--algos`` names it.
+ALGOS = {"MADDPG": MADDPG, "IDDPG": IDDPG, "MATD3": MATD3}
+DEFAULT_ALGOS = ["MADDPG", "IDDPG"]
 FAST = FAST_HYPERPARAMS
 #: 500-step episodes want a longer horizon; Discrete(5) actions through an annealed straight-through estimator.
 PRESSUREPLATE = dict(FAST, gamma=0.99, gumbel_estimator="straight_through", gumbel_temperature="lin_1.0_0.5")
@@ -195,7 +197,7 @@ def run(
     algos: list[str] | None = None,
 ):
     out.mkdir(parents=True, exist_ok=True)
-    algos = algos or list(ALGOS)
+    algos = algos or DEFAULT_ALGOS
 
     def make_env() -> gym.Env:
         return gym.make(experiment.env_id, **experiment.env_kwargs)
@@ -233,8 +235,8 @@ def run(
                 flush=True,
             )
     finals.append({"algo": "random", "seed": 0, "cpu_seconds": 0.0, **random})
-    if experiment.crossplay_team is not None and len(algos) == len(ALGOS):
-        rows = crossplay(models, make_env, experiment.crossplay_team, seeds)
+    if experiment.crossplay_team is not None and len(algos) > 1:
+        rows = crossplay(models, make_env, experiment.crossplay_team, seeds, algos)
         write_csv(out / "crossplay.csv", rows)
         write_csv(out / "crossplay_normalised.csv", normalised_rows(rows, experiment.crossplay_team, seeds))
     if bests:
@@ -256,15 +258,15 @@ class TeamSwap:
         return action, None
 
 
-def crossplay(models: dict, make_env, team: str, seeds: list[int]) -> list[dict]:
+def crossplay(models: dict, make_env, team: str, seeds: list[int], algos: list[str]) -> list[dict]:
     """Each algorithm's ``team`` against each algorithm's other agents, per seed, on the same 100 episodes."""
     env = make_env()
     spec = env.unwrapped.agent_spec
     in_team = np.array([t == team for t in spec.teams])
     rows = []
     for seed in seeds:
-        for team_algo in ALGOS:
-            for other_algo in ALGOS:
+        for team_algo in algos:
+            for other_algo in algos:
                 policy = TeamSwap(models[team_algo, seed], models[other_algo, seed], in_team)
                 result = evaluate_agents(policy, env, 100, seed=10_000)
                 returns = np.mean(result.agent_returns, axis=0)
@@ -397,7 +399,9 @@ def main() -> None:
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/reproduce"))
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--merge", type=pathlib.Path, nargs="+", help="run folders to join (see above)")
-    parser.add_argument("--algos", nargs="+", choices=list(ALGOS), default=list(ALGOS), help="default: both")
+    parser.add_argument(
+        "--algos", nargs="+", choices=list(ALGOS), default=DEFAULT_ALGOS, help="default: MADDPG and IDDPG"
+    )
     parser.add_argument(
         "--preset", choices=["fast", "paper"], default="fast", help="fast: an update every 4 steps; paper: every 100"
     )

@@ -14,8 +14,6 @@ MAX_LINES = {
 MAX_FUNCTION_LINES = 60
 #: The update and the constructors may be longer, as SB3's own are (61-70 lines).
 LONG_FUNCTIONS_ALLOWED = {"train", "__init__"}
-#: Landed over the limit with safe loading (#18) and the batched MPE (#17); held at their sizes until split.
-KNOWN_LONG_FUNCTIONS = {("common/safe_serialization.py", "from_plain"): 67, ("common/vec_env.py", "make_vec_env"): 70}
 
 
 @pytest.mark.parametrize("module", MODULES, ids=lambda path: str(path.relative_to(PACKAGE)))
@@ -32,7 +30,6 @@ def test_functions_are_short(module):
         for node in ast.walk(ast.parse(module.read_text()))
         if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef)
         and node.name not in LONG_FUNCTIONS_ALLOWED
-        and node.end_lineno - node.lineno + 1
-        > KNOWN_LONG_FUNCTIONS.get((str(module.relative_to(PACKAGE)), node.name), MAX_FUNCTION_LINES)
+        and node.end_lineno - node.lineno + 1 > MAX_FUNCTION_LINES
     ]
     assert not long, f"{module.relative_to(PACKAGE)}: functions over {MAX_FUNCTION_LINES} lines: {long}"

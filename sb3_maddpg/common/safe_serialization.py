@@ -22,7 +22,7 @@ import enum
 import functools
 import importlib
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
 import cloudpickle
@@ -250,6 +250,61 @@ def _state_class(name: str) -> type:
     return cls
 
 
+def _latent_encoder_from_plain(item: dict) -> Any:
+    from sb3_maddpg.common.autoencoder import LatentEncoder
+
+    return LatentEncoder(**from_plain(item["config"]), frozen=item["frozen"], weights=from_plain(item["weights"]))
+
+
+def _dataclass_from_plain(item: dict) -> Any:
+    cls = resolve_class(item["class"])
+    if not dataclasses.is_dataclass(cls):
+        raise ValueError(f"{item['class']!r} is not a dataclass")
+    return cls(**{name: from_plain(v) for name, v in item["fields"].items()})
+
+
+def _object_from_plain(item: dict) -> Any:
+    cls = _state_class(item["class"])
+    value = cls.__new__(cls)
+    vars(value).update(from_plain(item["state"]))
+    return value
+
+
+def _partial_from_plain(item: dict) -> functools.partial:
+    module = _class_of_kind(item["func"]["class"], th.nn.Module)
+    return functools.partial(module, *from_plain(item["args"]), **from_plain(item["keywords"]))
+
+
+#: How each plain form is rebuilt; only these constructors (and the allowlisted classes) run.
+_FROM_PLAIN: dict[str, Callable[[dict], Any]] = {
+    "ndarray": _from_array,
+    "scalar": lambda item: _from_array(item["value"])[()],
+    "tensor": lambda item: th.from_numpy(_from_array(item["value"])),
+    "dtype": lambda item: np.dtype(item["dtype"]),
+    "scalar_type": lambda item: np.dtype(item["dtype"]).type,
+    "device": lambda item: th.device(item["device"]),
+    "Box": lambda item: spaces.Box(
+        low=_from_array(item["low"]), high=_from_array(item["high"]), dtype=np.dtype(item["dtype"])
+    ),
+    "Discrete": lambda item: spaces.Discrete(item["n"], start=item["start"]),
+    "MultiDiscrete": lambda item: spaces.MultiDiscrete(_from_array(item["nvec"]), start=_from_array(item["start"])),
+    "MultiBinary": lambda item: spaces.MultiBinary(from_plain(item["n"])),
+    "DictSpace": lambda item: spaces.Dict({key: from_plain(sub) for key, sub in item["spaces"]}),
+    "TupleSpace": lambda item: spaces.Tuple([from_plain(sub) for sub in item["spaces"]]),
+    "enum": lambda item: _class_of_kind(item["class"], enum.Enum)(from_plain(item["value"])),
+    "class": lambda item: resolve_class(item["class"]),
+    "namedtuple": lambda item: _class_of_kind(item["class"], tuple)(*[from_plain(v) for v in item["items"]]),
+    "partial": _partial_from_plain,
+    "deque": lambda item: collections.deque([from_plain(v) for v in item["items"]], maxlen=item["maxlen"]),
+    "list": lambda item: [from_plain(v) for v in item["items"]],
+    "tuple": lambda item: tuple(from_plain(v) for v in item["items"]),
+    "dict": lambda item: {from_plain(k): from_plain(v) for k, v in item["items"]},
+    "dataclass": _dataclass_from_plain,
+    "object": _object_from_plain,
+    "LatentEncoder": _latent_encoder_from_plain,
+}
+
+
 def from_plain(item: Any) -> Any:
     """Rebuild a value from its plain form (see :func:`to_plain`); runs no code named by the data
     except the constructors of allowlisted classes.
@@ -259,64 +314,9 @@ def from_plain(item: Any) -> Any:
     if not isinstance(item, dict):
         return item
     kind = item.get(PLAIN)
-    if kind == "ndarray":
-        return _from_array(item)
-    if kind == "scalar":
-        return _from_array(item["value"])[()]
-    if kind == "tensor":
-        return th.from_numpy(_from_array(item["value"]))
-    if kind == "dtype":
-        return np.dtype(item["dtype"])
-    if kind == "scalar_type":
-        return np.dtype(item["dtype"]).type
-    if kind == "device":
-        return th.device(item["device"])
-    if kind == "Box":
-        return spaces.Box(low=_from_array(item["low"]), high=_from_array(item["high"]), dtype=np.dtype(item["dtype"]))
-    if kind == "Discrete":
-        return spaces.Discrete(item["n"], start=item["start"])
-    if kind == "MultiDiscrete":
-        return spaces.MultiDiscrete(_from_array(item["nvec"]), start=_from_array(item["start"]))
-    if kind == "MultiBinary":
-        return spaces.MultiBinary(from_plain(item["n"]))
-    if kind == "DictSpace":
-        return spaces.Dict({key: from_plain(sub) for key, sub in item["spaces"]})
-    if kind == "TupleSpace":
-        return spaces.Tuple([from_plain(sub) for sub in item["spaces"]])
-    if kind == "enum":
-        return _class_of_kind(item["class"], enum.Enum)(from_plain(item["value"]))
-    if kind == "class":
-        return resolve_class(item["class"])
-    if kind == "namedtuple":
-        return _class_of_kind(item["class"], tuple)(*[from_plain(v) for v in item["items"]])
-    if kind == "partial":
-        return functools.partial(
-            _class_of_kind(item["func"]["class"], th.nn.Module),
-            *from_plain(item["args"]),
-            **from_plain(item["keywords"]),
-        )
-    if kind == "deque":
-        return collections.deque([from_plain(v) for v in item["items"]], maxlen=item["maxlen"])
-    if kind in ("list", "tuple"):
-        items = [from_plain(v) for v in item["items"]]
-        return items if kind == "list" else tuple(items)
-    if kind == "dict":
-        return {from_plain(k): from_plain(v) for k, v in item["items"]}
-    if kind == "dataclass":
-        cls = resolve_class(item["class"])
-        if not dataclasses.is_dataclass(cls):
-            raise ValueError(f"{item['class']!r} is not a dataclass")
-        return cls(**{name: from_plain(v) for name, v in item["fields"].items()})
-    if kind == "object":
-        cls = _state_class(item["class"])
-        value = cls.__new__(cls)
-        vars(value).update(from_plain(item["state"]))
-        return value
-    if kind == "LatentEncoder":
-        from sb3_maddpg.common.autoencoder import LatentEncoder
-
-        return LatentEncoder(**from_plain(item["config"]), frozen=item["frozen"], weights=from_plain(item["weights"]))
-    raise ValueError(f"Unknown plain form {kind!r} (a file from a newer sb3-maddpg, or a corrupt one).")
+    if not isinstance(kind, str) or kind not in _FROM_PLAIN:
+        raise ValueError(f"Unknown plain form {kind!r} (a file from a newer sb3-maddpg, or a corrupt one).")
+    return _FROM_PLAIN[kind](item)
 
 
 # -- SB3's data entries ----------------------------------------------------------------------------

@@ -228,6 +228,23 @@ def batched_env_factory(env_id: Any, env_kwargs: dict[str, Any] | None = None) -
     return functools.partial(factory, **defaults)
 
 
+def _batched_vec_env(
+    batch: Any,
+    team_reward: str,
+    seed: int | None,
+    start_index: int,
+    monitor_dir: str | None,
+    monitor_kwargs: dict[str, Any] | None,
+) -> BatchedVecEnv:
+    """The batched form of :func:`make_vec_env`: one Monitor file, world ``i`` seeded ``seed + start_index + i``."""
+    monitor_file = None if monitor_dir is None else os.path.join(monitor_dir, str(start_index))
+    info_keywords = tuple((monitor_kwargs or {}).get("info_keywords", ()))
+    vec_env = BatchedVecEnv(batch, team_reward, monitor_file, info_keywords)
+    if seed is not None:
+        vec_env.seed(seed + start_index)
+    return vec_env
+
+
 def make_vec_env(
     env_id: str | Callable[..., gym.Env],
     n_envs: int = 1,
@@ -244,11 +261,10 @@ def make_vec_env(
 ) -> VecEnv:
     """``n_envs`` copies of a registered env: its batched form where it has one, else SB3's ``make_vec_env``.
 
-    The arguments are SB3's ``make_vec_env``'s (and mean the same), plus ``team_reward``. The
-    batched form (a :class:`BatchedVecEnv`) is used for an id of ``BATCHED_ENV_TABLE`` when no
-    ``wrapper_class`` is given, ``vec_env_cls`` is ``None`` or ``DummyVecEnv`` (the batch
-    replaces it) and the batch implements every keyword; otherwise SB3's ``make_vec_env`` builds
-    ``vec_env_cls`` of single envs behind ``Monitor``, as it would.
+    The arguments are SB3's, plus ``team_reward``. An id of ``BATCHED_ENV_TABLE`` gets the batched
+    form (a :class:`BatchedVecEnv`) unless a ``wrapper_class``, a ``vec_env_cls`` other than
+    ``DummyVecEnv`` or a keyword the batch lacks is given; then SB3 builds ``vec_env_cls`` of single
+    envs behind ``Monitor``, as it would.
 
     :param env_id: a registered id, such as ``"sb3_maddpg/SimpleSpread-v0"`` (or a callable: SB3's path)
     :param n_envs: number of worlds
@@ -265,24 +281,13 @@ def make_vec_env(
     :return: a ``VecEnv`` whose worlds are the env of ``gymnasium.make(env_id, **env_kwargs)``
     """
     env_kwargs = dict(env_kwargs or {})
-    if team_reward is None:
-        team_reward = env_kwargs.pop("team_reward", "mean")
-    else:
-        env_kwargs.pop("team_reward", None)
-    factory = None
-    if wrapper_class is None and vec_env_cls in (None, DummyVecEnv):
-        factory = batched_env_factory(env_id, env_kwargs)
+    team_reward_kwarg = env_kwargs.pop("team_reward", "mean")
+    team_reward = team_reward_kwarg if team_reward is None else team_reward
+    batchable = wrapper_class is None and vec_env_cls in (None, DummyVecEnv)
+    factory = batched_env_factory(env_id, env_kwargs) if batchable else None
     if factory is not None:
-        monitor_kwargs = dict(monitor_kwargs or {})
-        vec_env = BatchedVecEnv(
-            factory(n_envs=n_envs, **env_kwargs),
-            team_reward=team_reward,
-            monitor_file=None if monitor_dir is None else os.path.join(monitor_dir, str(start_index)),
-            info_keywords=tuple(monitor_kwargs.get("info_keywords", ())),
-        )
-        if seed is not None:
-            vec_env.seed(seed + start_index)
-        return vec_env
+        batch = factory(n_envs=n_envs, **env_kwargs)
+        return _batched_vec_env(batch, team_reward, seed, start_index, monitor_dir, monitor_kwargs)
     if isinstance(env_id, str):
         env_kwargs["team_reward"] = team_reward
     return sb3_make_vec_env(

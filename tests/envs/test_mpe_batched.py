@@ -27,7 +27,7 @@ SCENARIOS = {
     "SimpleTag-v0": {},
     "SimpleCrypto-v0": {},
 }
-N_ENVS, STEPS = 3, 170  # 510 world steps, 6-7 episodes per world
+N_ENVS, STEPS = 3, 500  # 500 steps of each world: 20 episodes of 25 steps
 WORLD_TOL, VALUE_TOL = 1e-9, 1e-5
 
 

@@ -1,0 +1,98 @@
+"""Time to the paper's headline: MADDPG's YAML default for speaker-listener, trained from the command line.
+
+The MADDPG paper's headline (Lowe et al., 2017, cooperative communication): the listener reaches
+the target in about 80 % of the episodes. This runs ``sb3-maddpg train --algo maddpg --env
+sb3_maddpg/SimpleSpeakerListener-v0 --seed S`` (the YAML entry as packaged, on its batched envs)
+for each seed, ``--parallel`` at a time with ``--threads`` torch threads each, and measures each
+run's wall time (the whole command: start-up, training, saving) and CPU time (its process's user
+and system time). Then it evaluates each final model (``logs/.../<env>.zip``, not a selected
+checkpoint) on held-out episodes (reset seeds 10,000 on, which no training run or tuning run
+saw) and prints one row per seed and the mean: steps, updates, wall and CPU seconds, and the
+touch rate (the listener's disc touching the target's at the last step: docs/results/
+speaker_listener.rst).
+
+    python benchmarks/time_to_headline.py --seeds 0 1 2 3 --parallel 2 --threads 1
+
+Files: ``--out/final.csv`` (one row per seed) and the training logs under ``--out/logs``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import pathlib
+import subprocess
+import sys
+import time
+
+import gymnasium as gym
+
+import sb3_maddpg  # noqa: F401
+from sb3_maddpg import MADDPG
+from sb3_maddpg.common.evaluation import evaluate_agents
+
+ENV_ID = "sb3_maddpg/SimpleSpeakerListener-v0"
+METRICS = ["target_touched", "target_reached", "target_nearest", "target_distance", "return"]
+
+
+def train_command(seed: int, threads: int, log_folder: pathlib.Path) -> list[str]:
+    cli = pathlib.Path(sys.executable).with_name("sb3-maddpg")
+    options = ["--seed", str(seed), "--num-threads", str(threads), "-f", str(log_folder), "--log-interval", "-1"]
+    return [str(cli), "train", "--algo", "maddpg", "--env", ENV_ID, *options]
+
+
+def run_seeds(seeds: list[int], threads: int, parallel: int, out: pathlib.Path) -> dict[int, dict]:
+    """Each seed's command, ``parallel`` at a time: its wall seconds and its own CPU seconds (``wait4``)."""
+    pending, running, runs = list(seeds), {}, {}
+    while pending or running:
+        while pending and len(running) < parallel:
+            seed = pending.pop(0)
+            log = open(out / f"train_seed{seed}.log", "w")  # noqa: SIM115  (closed when the run ends)
+            command = train_command(seed, threads, out / "logs" / f"seed{seed}")
+            process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
+            running[process.pid] = (seed, time.perf_counter(), log)
+        pid, status, usage = os.wait4(-1, 0)
+        seed, start, log = running.pop(pid)
+        log.close()
+        if os.waitstatus_to_exitcode(status) != 0:
+            raise RuntimeError(f"seed {seed} failed: see {out / f'train_seed{seed}.log'}")
+        wall, cpu = time.perf_counter() - start, usage.ru_utime + usage.ru_stime
+        runs[seed] = {"wall_s": round(wall, 1), "cpu_s": round(cpu, 1)}
+    return runs
+
+
+def evaluate(seed: int, out: pathlib.Path, episodes: int) -> dict:
+    (path,) = (out / "logs" / f"seed{seed}").glob("maddpg/*_1/*.zip")
+    model = MADDPG.load(path, device="cpu")
+    result = evaluate_agents(model, gym.make(ENV_ID), episodes, seed=10_000)
+    return {"steps": model.num_timesteps, "updates": model._n_updates, **{m: result.mean(m) for m in METRICS}}
+
+
+def show(value: object) -> str:
+    return f"{value:.3f}" if isinstance(value, float) else str(value)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3])
+    parser.add_argument("--threads", type=int, default=1, help="torch threads of each run")
+    parser.add_argument("--parallel", type=int, default=2, help="runs at a time")
+    parser.add_argument("--episodes", type=int, default=200, help="held-out evaluation episodes per model")
+    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/time_to_headline"))
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    runs = run_seeds(args.seeds, args.threads, args.parallel, args.out)
+    rows = [{"seed": s, **runs[s], **evaluate(s, args.out, args.episodes)} for s in args.seeds]
+    with open(args.out / "final.csv", "w", newline="") as file:
+        writer = csv.DictWriter(file, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    for row in rows:
+        print(", ".join(f"{key}={show(value)}" for key, value in row.items()))
+    mean = {key: sum(row[key] for row in rows) / len(rows) for key in rows[0] if key != "seed"}
+    print("mean: " + ", ".join(f"{key}={value:.3f}" for key, value in mean.items()))
+
+
+if __name__ == "__main__":
+    main()
