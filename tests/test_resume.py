@@ -9,6 +9,7 @@ import subprocess
 import sys
 import textwrap
 import time
+import warnings
 import zipfile
 
 import numpy as np
@@ -18,11 +19,14 @@ from conftest import SPEAKER_LISTENER, SPREAD
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 
+import sb3_maddpg
 from sb3_maddpg import IDDPG, MADDPG
 from sb3_maddpg.common import checkpoints
 from sb3_maddpg.common.checkpoints import ResumableCheckpointCallback, latest_checkpoint, learn_to, resume
 from sb3_maddpg.common.persistence import remove_stale_temporaries
+from sb3_maddpg.common.vec_env import BatchedVecEnv
 
+ROVER = "sb3_maddpg/RoverDomain-v0"
 TINY = dict(learning_starts=30, batch_size=16, buffer_size=1000, seed=3, policy_kwargs=dict(net_arch=[16]))
 
 
@@ -42,6 +46,17 @@ def fingerprint(model) -> tuple:
     return model.num_timesteps, model._n_updates, digest(model)
 
 
+def buffer_digest(model) -> str:
+    """A hash of the replay buffer's arrays and position: equal only when it holds the same transitions."""
+    h = hashlib.sha256()
+    buffer = model.replay_buffer
+    for name, value in sorted(vars(buffer).items()):
+        if isinstance(value, np.ndarray):
+            h.update(name.encode() + value.tobytes())
+    h.update(f"{buffer.pos} {buffer.full}".encode())
+    return h.hexdigest()
+
+
 CASES = {
     # name: (algorithm, env id, env kwargs, n_envs, save_freq, VecNormalize, algorithm kwargs)
     "mid_episode": (MADDPG, SPREAD, {}, 1, 37, False, {}),
@@ -49,11 +64,17 @@ CASES = {
     "vec_normalize_iddpg": (IDDPG, SPREAD, {}, 1, 25, True, {}),
     "ensembles": (MADDPG, SPREAD, {}, 1, 30, False, {"n_sub_policies": 2}),
     "ou_noise": (MADDPG, SPREAD, {}, 1, 30, False, {"noise_type": "ornstein-uhlenbeck"}),
+    # Batched VecEnvs (sb3_maddpg.make_vec_env): 10-step episodes, so the checkpoints (before and after
+    # learning_starts) fall mid-episode and worlds reset after the resume; the rover has global states.
+    "batched_speaker_listener": (MADDPG, SPEAKER_LISTENER, {"max_cycles": 10}, 4, 7, False, {}),
+    "batched_rover_vec_normalize": (IDDPG, ROVER, {"max_cycles": 10}, 3, 8, True, {}),
 }
+BATCHED = {"batched_speaker_listener", "batched_rover_vec_normalize"}
 
 
-def make_env(env_id, env_kwargs, n_envs, normalize):
-    venv = make_vec_env(env_id, n_envs=n_envs, env_kwargs=env_kwargs)
+def make_env(env_id, env_kwargs, n_envs, normalize, batched=False):
+    venv = (sb3_maddpg.make_vec_env if batched else make_vec_env)(env_id, n_envs=n_envs, env_kwargs=env_kwargs)
+    assert isinstance(venv, BatchedVecEnv) == batched
     return VecNormalize(venv) if normalize else venv
 
 
@@ -62,18 +83,24 @@ def test_resuming_from_any_checkpoint_is_bit_identical(case, tmp_path):
     algo, env_id, env_kwargs, n_envs, save_freq, normalize, options = CASES[case]
     total = 100
 
-    def run(folder, model=None):
-        model = model or algo("MlpPolicy", make_env(env_id, env_kwargs, n_envs, normalize), **TINY, **options)
-        callback = ResumableCheckpointCallback(save_freq, str(tmp_path / folder), keep_replay_buffers=None)
-        return learn_to(model, total, callback=callback)
+    def env():
+        return make_env(env_id, env_kwargs, n_envs, normalize, batched=case in BATCHED)
 
-    uninterrupted = fingerprint(run("full"))
+    def run(folder, model=None):
+        model = model or algo("MlpPolicy", env(), **TINY, **options)
+        callback = ResumableCheckpointCallback(save_freq, str(tmp_path / folder), keep_replay_buffers=None)
+        model = learn_to(model, total, callback=callback)
+        return (*fingerprint(model), buffer_digest(model))
+
+    uninterrupted = run("full")
     saved = sorted((tmp_path / "full").glob("rl_model_*_steps.zip"), key=lambda p: int(p.name.split("_")[2]))
     assert len(saved) == total // (save_freq * n_envs)
     for path in saved[:2]:
-        model = resume(path, make_env(env_id, env_kwargs, n_envs, normalize))
+        with warnings.catch_warnings():
+            warnings.filterwarnings("error", message=".*bit-identical")  # every env is brought back exactly
+            model = resume(path, env())
         assert model.num_timesteps == int(path.name.split("_")[2])  # counted on, not from 0
-        assert fingerprint(run(f"resumed_{path.stem}", model)) == uninterrupted, path.name
+        assert run(f"resumed_{path.stem}", model) == uninterrupted, path.name
 
 
 CHILD = textwrap.dedent(
@@ -199,3 +226,30 @@ def test_an_env_that_cannot_be_replayed_warns_and_goes_on_from_its_state(tmp_pat
     assert resumed.num_timesteps == 10 and resumed.replay_buffer.size() == 10
     learn_to(resumed, 30)
     assert resumed.num_timesteps == 30
+
+
+def test_a_batched_env_state_is_refused_by_another_env_with_a_warning_that_says_why(tmp_path):
+    def batched(n_envs=4, **env_kwargs):
+        return sb3_maddpg.make_vec_env(SPEAKER_LISTENER, n_envs=n_envs, env_kwargs={"max_cycles": 10, **env_kwargs})
+
+    # No buffer: a buffer of other envs is refused on its own (tests/test_validation.py), before the env state.
+    callback = ResumableCheckpointCallback(5, str(tmp_path), save_replay_buffer=False)
+    learn_to(MADDPG("MlpPolicy", batched(), **TINY), 40, callback=callback)
+    checkpoint = tmp_path / "rl_model_20_steps.zip"
+    refusals = [
+        (batched(n_envs=2), "number of worlds is 4, this env's 2"),
+        (batched(max_cycles=12), "made with .*'max_cycles': 10.*, this one with .*'max_cycles': 12"),
+        (batched(team_reward="sum"), "team reward is 'mean', this env's 'sum'"),
+        (make_vec_env(SPEAKER_LISTENER, n_envs=4), "no episode record of every env .*a batched VecEnv"),
+    ]
+    for env, why in refusals:
+        with pytest.warns(UserWarning, match=f"{why}.*start new episodes, and the run is not bit-identical"):
+            resumed = resume(checkpoint, env)
+        assert resumed._last_obs is None  # SB3 resets the env
+    learn_to(resumed, 60)  # the run goes on from fresh episodes
+    assert resumed.num_timesteps == 60
+    single = tmp_path / "single"
+    callback = ResumableCheckpointCallback(5, str(single), save_replay_buffer=False)
+    learn_to(MADDPG("MlpPolicy", make_vec_env(SPEAKER_LISTENER, n_envs=4), **TINY), 20, callback=callback)
+    with pytest.warns(UserWarning, match="holds no state of a batched VecEnv .*not bit-identical"):
+        resume(single / "rl_model_20_steps.zip", batched())

@@ -87,7 +87,7 @@ class RoverDomainBatch:
             )
         self._steps[indices] = 0
         self._scores.reset(worlds)
-        return self._sensors.observe(self._rover_positions, self._poi_positions)[0]
+        return self.observe()
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         """Step every world once.
@@ -112,6 +112,10 @@ class RoverDomainBatch:
             rewards = np.repeat(rewards[:, None], self.n_rovers, axis=1)
         truncations = np.repeat(last_step[:, None], self.n_rovers, axis=1)
         return observations, rewards, self._no_terminations.copy(), truncations, self.metrics()
+
+    def observe(self) -> np.ndarray:
+        """Every world's observations of its current state, ``(n_envs, n_rovers, obs_dim)`` float32."""
+        return self._sensors.observe(self._rover_positions, self._poi_positions)[0]
 
     def metrics(self) -> dict[str, np.ndarray]:
         """The task metrics of every world so far, ``(n_envs,)`` each (as in the env's ``info["metrics"]``)."""

@@ -3,10 +3,11 @@
 :class:`ResumableCheckpointCallback` (SB3's ``CheckpointCallback``, completed) writes, every
 ``save_freq`` steps, the model (with its optimizers, ``num_timesteps`` and ``_n_updates``), the
 replay buffer, and a resume state: the RNG states (Python, NumPy, torch, the action space's),
-the action noise (in the model), ``VecNormalize``'s statistics, and for each env what rebuilds its
-state: the RNG states before the current episode's reset and the actions since
-(:class:`EpisodeRecorder`). Each file is written atomically; stale temporaries of killed writes
-are removed at the next save and at resume.
+the action noise (in the model), ``VecNormalize``'s statistics, and what rebuilds the envs' state:
+for each single env the RNG states before the current episode's reset and the actions since
+(:class:`EpisodeRecorder`), for a batched VecEnv (``n_envs`` > 1 of ``sb3_maddpg.make_vec_env``)
+its state itself (:mod:`~sb3_maddpg.common.batch_state`). Each file is written atomically; stale
+temporaries of killed writes are removed at the next save and at resume.
 
 :func:`resume` loads the latest checkpoint onto a fresh env and :func:`learn_to` trains to the
 same total budget::
@@ -19,7 +20,8 @@ the step that reached ``save_freq`` (SB3 calls ``on_step`` before it stores that
 after that rollout's gradient steps. A run resumed from it takes the same steps with the same
 random numbers as the uninterrupted run: ``num_timesteps``, ``_n_updates`` and the final
 parameters are bit-identical when every env replays its episode exactly (envs whose ``step``
-depends only on the action and the env's own NumPy generators, as all of this package's do).
+depends only on the action and the env's own NumPy generators, as all of this package's do), or
+the batched VecEnv's state is restored.
 """
 
 from __future__ import annotations
@@ -43,14 +45,19 @@ from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.type_aliases import MaybeCallback
 from stable_baselines3.common.vec_env import VecNormalize
 
+from sb3_maddpg.common.batch_state import batched_env_state, restore_batched_env
 from sb3_maddpg.common.episodes import (
     add_episode_recorders,
     base_vec_env,
+    expected_obs,
     generator_state,
     set_generator_state,
+    show_last_obs,
+    start_new_episodes,
 )
 from sb3_maddpg.common.persistence import remove_stale_temporaries, save_model, with_suffix
 from sb3_maddpg.common.safe_serialization import MANIFEST_MEMBER, from_plain, to_plain
+from sb3_maddpg.common.vec_env import BatchedVecEnv
 
 #: The zip member of a checkpoint that holds its resume state.
 RESUME_MEMBER = "sb3_maddpg_resume.json"
@@ -75,8 +82,11 @@ def _set_vec_normalize_state(env: VecNormalize, state: dict[str, Any]) -> None:
 
 
 def resume_state(model: BaseAlgorithm) -> dict[str, Any]:
-    """What a checkpoint holds besides the model file: RNG states, env records, VecNormalize's statistics."""
-    records = base_vec_env(model.get_env()).env_method("episode_record") if add_episode_recorders(model) else None
+    """What a checkpoint holds besides the model file: RNG states, env records (or a batched env's
+    state), VecNormalize's statistics."""
+    venv = base_vec_env(model.get_env())
+    batched = isinstance(venv, BatchedVecEnv)
+    records = venv.env_method("episode_record") if not batched and add_episode_recorders(model) else None
     state: dict[str, Any] = {
         "num_timesteps": model.num_timesteps,
         "n_updates": model._n_updates,
@@ -87,6 +97,7 @@ def resume_state(model: BaseAlgorithm) -> dict[str, Any]:
         "torch_cuda_random": to_plain(th.cuda.get_rng_state_all()) if th.cuda.is_available() else None,
         "action_space_random": generator_state(model.action_space.np_random),
         "env_episodes": records,
+        "batched_env": batched_env_state(venv) if batched else None,
         "rollout_sub_policies": to_plain(getattr(model, "_rollout_sub_policies", None)),
     }
     vec_normalize = model.get_vec_normalize_env()
@@ -105,19 +116,20 @@ def _restore_random_states(model: BaseAlgorithm, state: dict[str, Any]) -> None:
     set_generator_state(model.action_space.np_random, state["action_space_random"])
 
 
-def _replay_envs(model: BaseAlgorithm, records: list[dict[str, Any]] | None) -> None:
+def _replay_envs(model: BaseAlgorithm, state: dict[str, Any]) -> None:
     """Bring each env to its checkpointed state; warn where that cannot be exact."""
-    venv = base_vec_env(model.get_env())
-    if records is None or not add_episode_recorders(model) or len(records) != venv.num_envs:
-        warnings.warn(
-            "The checkpoint has no episode record of every env (a VecEnv made without EpisodeRecorder, or "
-            "another number of envs): the resumed envs start new episodes, and the run is not bit-identical.",
-            stacklevel=3,
-        )
-        model._last_obs = None  # SB3 resets the env in learn()
+    venv, records = base_vec_env(model.get_env()), state["env_episodes"]
+    if isinstance(venv, BatchedVecEnv):
+        restore_batched_env(model, state.get("batched_env"))
         return
-    vec_normalize = model.get_vec_normalize_env()
-    expected = model._last_original_obs if vec_normalize is not None else model._last_obs
+    if records is None or not add_episode_recorders(model) or len(records) != venv.num_envs:
+        start_new_episodes(
+            model,
+            "The checkpoint has no episode record of every env (a VecEnv made without EpisodeRecorder, a batched "
+            "VecEnv, or another number of envs)",
+        )
+        return
+    expected = expected_obs(model)
     for i, record in enumerate(records):
         ((obs, replayed),) = venv.env_method("replay_episode", record, indices=[i])
         if not (replayed and np.array_equal(obs, expected[i])):
@@ -127,9 +139,7 @@ def _replay_envs(model: BaseAlgorithm, records: list[dict[str, Any]] | None) -> 
                 "the resumed run goes on from the env's state, but is not bit-identical.",
                 stacklevel=3,
             )
-            expected[i] = obs  # the model's last observation is what the env shows
-            if vec_normalize is not None:
-                model._last_obs[i] = vec_normalize.normalize_obs(obs)
+            show_last_obs(model, i, obs)  # the model's last observation is what the env shows
     venv._reset_seeds()  # load() seeded the VecEnv for a reset that the replay made instead
 
 
@@ -242,7 +252,7 @@ def resume(
     vec_normalize = model.get_vec_normalize_env()
     if vec_normalize is not None and "vec_normalize" in state:
         _set_vec_normalize_state(vec_normalize, state["vec_normalize"])
-    _replay_envs(model, state["env_episodes"])
+    _replay_envs(model, state)
     _restore_random_states(model, state)  # last: loading and replaying may draw from the global generators
     if model.action_noise is not None:  # SB3's learn() resets it: learn_to puts the saved state back
         _RESUMED_NOISE[model] = copy.deepcopy(model.action_noise)
@@ -318,7 +328,7 @@ class ResumableCheckpointCallback(CheckpointCallback):
     def _init_callback(self) -> None:
         super()._init_callback()
         remove_stale_temporaries(self.save_path)
-        if not add_episode_recorders(self.model):
+        if not isinstance(base_vec_env(self.model.get_env()), BatchedVecEnv) and not add_episode_recorders(self.model):
             warnings.warn(
                 "The VecEnv's envs do not record their episodes (make it with wrapper_class=EpisodeRecorder): "
                 "checkpoints will resume, but not bit-identically.",

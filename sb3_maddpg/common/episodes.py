@@ -8,6 +8,7 @@ exactly: a resumed run resets the env to those generator states and replays the 
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import gymnasium as gym
@@ -143,6 +144,37 @@ def add_episode_recorders(model: BaseAlgorithm) -> bool:
                 venv.envs[i] = EpisodeRecorder(env, None if model.seed is None else model.seed + i)
         return True
     return all(venv.env_is_wrapped(EpisodeRecorder))
+
+
+def start_new_episodes(model: BaseAlgorithm, why: str, stacklevel: int = 4) -> None:
+    """Warn that the resumed envs start new episodes (``why``: what could not be rebuilt), and let SB3 reset them.
+
+    :param model: the resumed model
+    :param why: the reason, a sentence without its full stop
+    :param stacklevel: ``warnings.warn``'s (the default points at the caller of ``resume``)
+    """
+    warnings.warn(
+        f"{why}: the resumed envs start new episodes, and the run is not bit-identical.", stacklevel=stacklevel
+    )
+    model._last_obs = None  # SB3 resets the env in learn()
+
+
+def expected_obs(model: BaseAlgorithm) -> np.ndarray:
+    """The model's last observation as the env showed it (before ``VecNormalize``)."""
+    return model._last_original_obs if model.get_vec_normalize_env() is not None else model._last_obs
+
+
+def show_last_obs(model: BaseAlgorithm, i: int, obs: np.ndarray) -> None:
+    """Make env ``i``'s observation ``obs`` the model's last one (the env could not be brought back exactly).
+
+    :param model: the resumed model
+    :param i: the env's index
+    :param obs: what the env shows
+    """
+    vec_normalize = model.get_vec_normalize_env()
+    expected_obs(model)[i] = obs
+    if vec_normalize is not None:
+        model._last_obs[i] = vec_normalize.normalize_obs(obs)
 
 
 def _find_recorder(env: gym.Env) -> EpisodeRecorder | None:

@@ -70,6 +70,8 @@ class BatchedVecEnv(VecEnv):
         self._t_start = time.time()
         self.info_keywords = tuple(info_keywords)
         self._results_writer: ResultsWriter | None = None
+        #: The id and keywords ``make_vec_env`` made it with: a checkpoint's env state applies to such an env only.
+        self.made_with: dict[str, Any] | None = None
         if monitor_file is not None:
             header = {"t_start": self._t_start, "env_id": str(batch.metadata.get("name"))}
             self._results_writer = ResultsWriter(monitor_file, header=header, extra_keys=self.info_keywords)
@@ -235,11 +237,13 @@ def _batched_vec_env(
     start_index: int,
     monitor_dir: str | None,
     monitor_kwargs: dict[str, Any] | None,
+    made_with: dict[str, Any],
 ) -> BatchedVecEnv:
     """The batched form of :func:`make_vec_env`: one Monitor file, world ``i`` seeded ``seed + start_index + i``."""
     monitor_file = None if monitor_dir is None else os.path.join(monitor_dir, str(start_index))
     info_keywords = tuple((monitor_kwargs or {}).get("info_keywords", ()))
     vec_env = BatchedVecEnv(batch, team_reward, monitor_file, info_keywords)
+    vec_env.made_with = made_with
     if seed is not None:
         vec_env.seed(seed + start_index)
     return vec_env
@@ -287,7 +291,8 @@ def make_vec_env(
     factory = batched_env_factory(env_id, env_kwargs) if batchable else None
     if factory is not None:
         batch = factory(n_envs=n_envs, **env_kwargs)
-        return _batched_vec_env(batch, team_reward, seed, start_index, monitor_dir, monitor_kwargs)
+        made_with = {"env_id": env_id, "env_kwargs": env_kwargs}
+        return _batched_vec_env(batch, team_reward, seed, start_index, monitor_dir, monitor_kwargs, made_with)
     if isinstance(env_id, str):
         env_kwargs["team_reward"] = team_reward
     return sb3_make_vec_env(
