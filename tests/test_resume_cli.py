@@ -2,6 +2,7 @@
 
 import pathlib
 import shutil
+import warnings
 
 import pytest
 from stable_baselines3.common.callbacks import BaseCallback
@@ -30,6 +31,15 @@ class CrashAt110(BaseCallback):
         return True
 
 
+class CrashPast110(BaseCallback):
+    """As :class:`CrashAt110`, for several envs (``num_timesteps`` goes up by ``n_envs``)."""
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= 110:
+            raise Crash
+        return True
+
+
 def train(log_folder, *args):
     cli.main(["train", "--env", ENV, "-f", str(log_folder), "--seed", "0", *map(str, args)])
 
@@ -49,6 +59,23 @@ def test_resume_continues_a_crashed_run_to_the_same_budget_and_bits(tmp_path):
     resumed, reference = final_model(tmp_path / "crashed", 2), final_model(tmp_path / "uninterrupted", 1)
     # The YAML's train_freq is 4: both runs end with the rollout that passes 150 (SB3's loop).
     assert resumed.num_timesteps == reference.num_timesteps == 152
+    assert fingerprint(resumed) == fingerprint(reference)
+
+
+def test_a_crashed_run_on_batched_envs_resumes_to_the_same_bits(tmp_path):
+    """``n_envs: 4``: the CLI steps a BatchedVecEnv of 4 worlds (one Monitor file), its state in the checkpoints."""
+    common = ["-n", 160, "--save-freq", 48, "-params", "n_envs:4", *TINY]
+    train(tmp_path / "uninterrupted", *common)
+    with pytest.raises(Crash):
+        train(tmp_path / "crashed", *common, "callback:'test_resume_cli.CrashPast110'")
+    run = tmp_path / "crashed" / "maddpg" / f"{DASHED}_1"
+    assert (run / "0.monitor.csv").exists() and not (run / "1.monitor.csv").exists()  # batched, not 4 single envs
+    assert not (run / f"{DASHED}.zip").exists() and (run / "rl_model_96_steps.zip").exists()
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", message=".*bit-identical")  # the worlds are brought back exactly
+        train(tmp_path / "crashed", *common, "--resume")
+    resumed, reference = final_model(tmp_path / "crashed", 2), final_model(tmp_path / "uninterrupted", 1)
+    assert resumed.num_timesteps == reference.num_timesteps >= 160
     assert fingerprint(resumed) == fingerprint(reference)
 
 
