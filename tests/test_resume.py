@@ -105,14 +105,18 @@ def test_resuming_from_any_checkpoint_is_bit_identical(case, tmp_path):
 
 CHILD = textwrap.dedent(
     """
+    import os
     import sys
     import torch as th
     from stable_baselines3.common.env_util import make_vec_env
+    import sb3_maddpg
     from sb3_maddpg import MADDPG
     from sb3_maddpg.common.checkpoints import ResumableCheckpointCallback, learn_to, resume
     th.set_num_threads(1)
     folder, total, save_freq, kwargs = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), eval(sys.argv[4])
-    env = make_vec_env("sb3_maddpg/SimpleSpread-v0")
+    n_envs = int(os.environ.get("CHILD_N_ENVS", "1"))
+    make = sb3_maddpg.make_vec_env if n_envs > 1 else make_vec_env  # more envs: one batched VecEnv
+    env = make("sb3_maddpg/SimpleSpread-v0", n_envs)
     model = resume(folder, env) if "--resume" in sys.argv else MADDPG("MlpPolicy", env, **kwargs)
     learn_to(model, total, callback=ResumableCheckpointCallback(save_freq, folder))
     model.save(folder + "/final.zip")
@@ -120,18 +124,26 @@ CHILD = textwrap.dedent(
 )
 
 
-def run_child(folder, total, save_freq, *extra):
+def run_child(folder, total, save_freq, *extra, n_envs=1):
     return subprocess.Popen(
         [sys.executable, "-c", CHILD, str(folder), str(total), str(save_freq), repr(TINY), *extra],
-        env={**os.environ, "PYTHONHASHSEED": "0"},
+        env={**os.environ, "PYTHONHASHSEED": "0", "CHILD_N_ENVS": str(n_envs)},
     )
 
 
 def test_a_run_killed_at_a_random_moment_resumes_to_the_same_result(tmp_path):
     """SIGKILL at a random moment (mid-save included), then resume: same steps, updates and bits."""
-    total, save_freq = 200, 20  # checkpoints mid-episode too (MPE episodes are 25 steps)
-    kill_after = random.randint(1, total // save_freq - 2)  # checkpoints written before the kill, at least
-    child = run_child(tmp_path, total, save_freq)
+    kill_and_resume(tmp_path, total=200, save_freq=20)  # checkpoints mid-episode too (MPE episodes are 25 steps)
+
+
+def test_a_run_on_batched_envs_killed_at_a_random_moment_resumes_to_the_same_result(tmp_path):
+    """The same with one BatchedVecEnv of 4 worlds: checkpoints every 7 steps of the 4 worlds, mid-episode."""
+    kill_and_resume(tmp_path, total=400, save_freq=7, n_envs=4)
+
+
+def kill_and_resume(tmp_path, total, save_freq, n_envs=1):
+    kill_after = random.randint(1, total // (save_freq * n_envs) - 2)  # checkpoints written before the kill, at least
+    child = run_child(tmp_path, total, save_freq, n_envs=n_envs)
     deadline = time.monotonic() + 120
     while len(list(tmp_path.glob("rl_model_*_steps.zip"))) < kill_after and child.poll() is None:
         assert time.monotonic() < deadline
@@ -142,10 +154,10 @@ def test_a_run_killed_at_a_random_moment_resumes_to_the_same_result(tmp_path):
     child.wait()
     assert killed, "the run ended before it could be killed: raise total"
     assert not (tmp_path / "final.zip").exists()
-    resumed = run_child(tmp_path, total, save_freq, "--resume")
+    resumed = run_child(tmp_path, total, save_freq, "--resume", n_envs=n_envs)
     assert resumed.wait(timeout=300) == 0
     assert not list(tmp_path.glob(".*.tmp"))  # whatever the kill left was removed
-    model = MADDPG("MlpPolicy", make_vec_env(SPREAD), **TINY)
+    model = MADDPG("MlpPolicy", (sb3_maddpg.make_vec_env if n_envs > 1 else make_vec_env)(SPREAD, n_envs), **TINY)
     learn_to(model, total, callback=ResumableCheckpointCallback(save_freq, str(tmp_path / "uninterrupted")))
     assert fingerprint(MADDPG.load(tmp_path / "final.zip")) == fingerprint(model)
 
