@@ -1,6 +1,7 @@
 """A killed run resumes with nothing lost (sb3_maddpg.common.checkpoints)."""
 
 import hashlib
+import json
 import os
 import pathlib
 import random
@@ -22,6 +23,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 import sb3_maddpg
 from sb3_maddpg import IDDPG, MADDPG
 from sb3_maddpg.common import checkpoints
+from sb3_maddpg.common.batch_state import batched_env_state, restore_batched_env_state
 from sb3_maddpg.common.checkpoints import ResumableCheckpointCallback, latest_checkpoint, learn_to, resume
 from sb3_maddpg.common.persistence import remove_stale_temporaries
 from sb3_maddpg.common.vec_env import BatchedVecEnv
@@ -265,3 +267,32 @@ def test_a_batched_env_state_is_refused_by_another_env_with_a_warning_that_says_
     learn_to(MADDPG("MlpPolicy", make_vec_env(SPEAKER_LISTENER, n_envs=4), **TINY), 20, callback=callback)
     with pytest.warns(UserWarning, match="holds no state of a batched VecEnv .*not bit-identical"):
         resume(single / "rl_model_20_steps.zip", batched())
+
+
+def test_a_batched_env_state_is_plain_json_written_in_place_and_steps_on_as_the_original():
+    def env():
+        return sb3_maddpg.make_vec_env(SPEAKER_LISTENER, n_envs=3, seed=0, env_kwargs={"max_cycles": 10})
+
+    def episodes(infos):
+        return [{k: v for k, v in info["episode"].items() if k != "t"} for info in infos if "episode" in info]
+
+    original, rng = env(), np.random.default_rng(0)
+    original.reset()
+    for _ in range(7):  # mid-episode
+        original.step(rng.random((3, *original.action_space.shape), dtype=np.float32))
+    saved = json.loads(json.dumps(batched_env_state(original)))  # JSON, read back with from_plain only
+    restored = env()
+    restored.reset()
+    world = restored.batch.world
+    positions = world.pos
+    restore_batched_env_state(restored, saved)
+    assert world.pos is positions and np.shares_memory(world.zpos, world.pos)  # views stay views
+    assert np.array_equal(restored.batch.observe(), original.batch.observe())
+    ended = 0
+    for _ in range(15):  # across two episode ends of every world
+        actions = rng.random((3, *original.action_space.shape), dtype=np.float32)
+        (*arrays, infos), (*arrays_2, infos_2) = original.step(actions), restored.step(actions)
+        assert all(np.array_equal(a, b) for a, b in zip(arrays, arrays_2, strict=True))  # obs, rewards, dones
+        assert episodes(infos) == episodes(infos_2)
+        ended += len(episodes(infos))
+    assert ended == 6

@@ -102,9 +102,14 @@ def batched_env_state(venv: BatchedVecEnv) -> dict[str, Any]:
 
 # -- applying it ---------------------------------------------------------------------------------------
 def _same(current: Any, value: Any) -> bool:
-    return current is value or (
-        type(current) is type(value) and not isinstance(value, np.ndarray) and bool(current == value)
-    )
+    if current is value:
+        return True
+    if type(current) is not type(value) or isinstance(value, np.ndarray):
+        return False
+    try:
+        return bool(current == value)
+    except (ValueError, TypeError):  # a tuple of arrays
+        return False
 
 
 def _apply_array(saved: np.ndarray, current: Any, written: set[int]) -> Any:
@@ -221,7 +226,9 @@ def restore_batched_env(model: BaseAlgorithm, saved: dict[str, Any] | None) -> N
     venv = episodes.base_vec_env(model.get_env())
     if saved is None:
         episodes.start_new_episodes(
-            model, "The checkpoint holds no state of a batched VecEnv (it was saved with single envs)", 5
+            model,
+            "The checkpoint holds no state of a batched VecEnv (saved with single envs, or by an older sb3-maddpg)",
+            5,
         )
         return
     venv.reset()  # the fresh env's objects take the shapes of a running one; the state then overwrites them

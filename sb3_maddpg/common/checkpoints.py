@@ -97,9 +97,10 @@ def resume_state(model: BaseAlgorithm) -> dict[str, Any]:
         "torch_cuda_random": to_plain(th.cuda.get_rng_state_all()) if th.cuda.is_available() else None,
         "action_space_random": generator_state(model.action_space.np_random),
         "env_episodes": records,
-        "batched_env": batched_env_state(venv) if batched else None,
         "rollout_sub_policies": to_plain(getattr(model, "_rollout_sub_policies", None)),
     }
+    if batched:
+        state["batched_env"] = batched_env_state(venv)
     vec_normalize = model.get_vec_normalize_env()
     if vec_normalize is not None:
         state["vec_normalize"] = _vec_normalize_state(vec_normalize)
