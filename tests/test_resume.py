@@ -27,6 +27,7 @@ from sb3_maddpg.common.batch_state import batched_env_state, restore_batched_env
 from sb3_maddpg.common.checkpoints import ResumableCheckpointCallback, latest_checkpoint, learn_to, resume
 from sb3_maddpg.common.persistence import remove_stale_temporaries
 from sb3_maddpg.common.vec_env import BatchedVecEnv
+from sb3_maddpg.envs.registration import BATCHED_ENV_TABLE
 
 ROVER = "sb3_maddpg/RoverDomain-v0"
 TINY = dict(learning_starts=30, batch_size=16, buffer_size=1000, seed=3, policy_kwargs=dict(net_arch=[16]))
@@ -269,30 +270,33 @@ def test_a_batched_env_state_is_refused_by_another_env_with_a_warning_that_says_
         resume(single / "rl_model_20_steps.zip", batched())
 
 
-def test_a_batched_env_state_is_plain_json_written_in_place_and_steps_on_as_the_original():
+@pytest.mark.parametrize("name", sorted(BATCHED_ENV_TABLE))
+def test_a_batched_env_state_is_plain_json_written_in_place_and_steps_on_as_the_original(name):
     def env():
-        return sb3_maddpg.make_vec_env(SPEAKER_LISTENER, n_envs=3, seed=0, env_kwargs={"max_cycles": 10})
+        return sb3_maddpg.make_vec_env(f"sb3_maddpg/{name}", n_envs=3, seed=0, env_kwargs={"max_cycles": 10})
 
     def episodes(infos):
         return [{k: v for k, v in info["episode"].items() if k != "t"} for info in infos if "episode" in info]
 
     original, rng = env(), np.random.default_rng(0)
+    low, high = original.action_space.low, original.action_space.high
     original.reset()
     for _ in range(7):  # mid-episode
-        original.step(rng.random((3, *original.action_space.shape), dtype=np.float32))
+        original.step(rng.uniform(low, high, (3, *low.shape)).astype(np.float32))
     saved = json.loads(json.dumps(batched_env_state(original)))  # JSON, read back with from_plain only
     restored = env()
     restored.reset()
-    world = restored.batch.world
-    positions = world.pos
+    world = getattr(restored.batch, "world", None)  # the MPE scenarios' particle world
+    positions = None if world is None else world.pos
     restore_batched_env_state(restored, saved)
-    assert world.pos is positions and np.shares_memory(world.zpos, world.pos)  # views stay views
+    if world is not None:
+        assert world.pos is positions and np.shares_memory(world.zpos, world.pos)  # views stay views
     assert np.array_equal(restored.batch.observe(), original.batch.observe())
     ended = 0
     for _ in range(15):  # across two episode ends of every world
-        actions = rng.random((3, *original.action_space.shape), dtype=np.float32)
+        actions = rng.uniform(low, high, (3, *low.shape)).astype(np.float32)
         (*arrays, infos), (*arrays_2, infos_2) = original.step(actions), restored.step(actions)
         assert all(np.array_equal(a, b) for a, b in zip(arrays, arrays_2, strict=True))  # obs, rewards, dones
         assert episodes(infos) == episodes(infos_2)
         ended += len(episodes(infos))
-    assert ended == 6
+    assert ended >= 6  # two per world (at steps 10 and 20), more where an episode ends early
