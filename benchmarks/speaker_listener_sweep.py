@@ -4,14 +4,18 @@ Trains MADDPG (or IDDPG) in the fast preset (or ``--preset paper``) with the giv
 (JSON; ``policy_kwargs`` is merged into the preset's), and after each quarter of ``--timesteps`` evaluates 200
 deterministic episodes (the same start states for every run) and prints one JSON line: the final
 distance (mean and the 10/25/50/75/90 % quantiles), the on-target, touch and nearest-landmark
-rates, the distance over the episodes where the target is the nearest landmark, and the CPU
-seconds so far.
+rates, the distance over the episodes where the target is the nearest landmark, the CPU
+seconds and the gradient steps so far. ``--n-envs`` trains on that many batched worlds; tuning
+runs report on other episodes than the final evaluations (``--episode-seed 100000``).
 
     python benchmarks/speaker_listener_sweep.py fast 160000 '{}'
     python benchmarks/speaker_listener_sweep.py td3 160000 \\
         '{"policy_kwargs": {"n_critics": 2}, "target_policy_noise": 0.2, "policy_delay": 2}'
     python benchmarks/speaker_listener_sweep.py paper_simplex 625000 \
         '{"policy_kwargs": {"simplex_actions": true}}' --preset paper
+    python benchmarks/speaker_listener_sweep.py n32 832000 --n-envs 32 --seed 100 --episode-seed 100000 \
+        '{"batch_size": 1024, "train_freq": 1, "policy_delay": 2, "learning_rate": "lin_1e-3_1e-4",
+          "policy_kwargs": {"net_arch": [128, 128], "n_critics": 2, "simplex_actions": true}}'
 """
 
 from __future__ import annotations
@@ -27,20 +31,21 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
 import sb3_maddpg  # noqa: F401
-from sb3_maddpg import IDDPG, MADDPG
+from sb3_maddpg import IDDPG, MADDPG, make_vec_env
 from sb3_maddpg.common.evaluation import evaluate_agents
 from sb3_maddpg.zoo.presets import FAST_HYPERPARAMS, PAPER_HYPERPARAMS
 
 ENV_ID = "sb3_maddpg/SimpleSpeakerListener-v0"
 
 
-def report(name: str, model, timesteps: int, cpu_start: float) -> dict:
-    result = evaluate_agents(model, gym.make(ENV_ID), 200, seed=10_000)
+def report(name: str, model, timesteps: int, cpu_start: float, episode_seed: int = 10_000) -> dict:
+    result = evaluate_agents(model, gym.make(ENV_ID), 200, seed=episode_seed)
     distance, nearest = result.final_metrics["target_distance"], result.final_metrics["target_nearest"] > 0
     return {
         "name": name,
         "at": timesteps,
         "cpu_s": round(time.process_time() - cpu_start),
+        "updates": model._n_updates,
         "dist": round(float(distance.mean()), 3),
         "touched": result.mean("target_touched"),
         "touched_ever": result.mean("target_touched_ever"),
@@ -52,15 +57,19 @@ def report(name: str, model, timesteps: int, cpu_start: float) -> dict:
 
 
 class CheckpointReports(BaseCallback):
-    """Prints :func:`report` at each checkpoint of one ``learn`` call (so schedules run over the whole budget)."""
+    """Prints :func:`report` at each checkpoint of one ``learn`` call (so schedules run over the whole budget);
+    with several envs, at the first step that reaches it."""
 
-    def __init__(self, name: str, checkpoints: set[int], cpu_start: float) -> None:
+    def __init__(self, name: str, checkpoints: set[int], cpu_start: float, episode_seed: int) -> None:
         super().__init__()
-        self.name, self.checkpoints, self.cpu_start = name, checkpoints, cpu_start
+        self.name, self.checkpoints, self.cpu_start = name, sorted(checkpoints), cpu_start
+        self.episode_seed = episode_seed
 
     def _on_step(self) -> bool:
-        if self.num_timesteps in self.checkpoints:
-            print(json.dumps(report(self.name, self.model, self.num_timesteps, self.cpu_start)), flush=True)
+        if self.checkpoints and self.num_timesteps >= self.checkpoints[0]:
+            self.checkpoints.pop(0)
+            line = report(self.name, self.model, self.num_timesteps, self.cpu_start, self.episode_seed)
+            print(json.dumps(line), flush=True)
         return True
 
 
@@ -73,6 +82,10 @@ def main() -> None:
     parser.add_argument("--iddpg", action="store_true", help="train IDDPG instead of MADDPG")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/speaker_listener_sweep"))
+    parser.add_argument("--n-envs", type=int, default=1, help="worlds (more than one: the batched envs)")
+    parser.add_argument(
+        "--episode-seed", type=int, default=10_000, help="reset seed of the first report episode (tuning: 100000)"
+    )
     args = parser.parse_args()
     th.set_num_threads(1)
     overrides = dict(args.overrides)
@@ -80,9 +93,11 @@ def main() -> None:
     policy_kwargs = {**preset.get("policy_kwargs", {}), **overrides.pop("policy_kwargs", {})}
     hyperparams = {**preset, **overrides, "policy_kwargs": policy_kwargs}
     algo = IDDPG if args.iddpg else MADDPG
-    model = algo("MlpPolicy", gym.make(ENV_ID), seed=args.seed, **hyperparams)
+    env = gym.make(ENV_ID) if args.n_envs == 1 else make_vec_env(ENV_ID, n_envs=args.n_envs, seed=args.seed)
+    model = algo("MlpPolicy", env, seed=args.seed, **hyperparams)
     checkpoints = {args.timesteps * k // 4 for k in (1, 2, 3, 4)}
-    model.learn(args.timesteps, callback=CheckpointReports(args.name, checkpoints, time.process_time()))
+    reports = CheckpointReports(args.name, checkpoints, time.process_time(), args.episode_seed)
+    model.learn(args.timesteps, callback=reports)
     args.out.mkdir(parents=True, exist_ok=True)
     model.save(args.out / f"{args.name}.zip")
 

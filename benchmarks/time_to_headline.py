@@ -1,11 +1,12 @@
-"""Time to the paper's headline: MADDPG's YAML default for speaker-listener, trained from the command line.
+"""Time to the paper's headline: speaker-listener on batched worlds, trained from the command line.
 
 The MADDPG paper's headline (Lowe et al., 2017, cooperative communication): the listener reaches
 the target in about 80 % of the episodes. This runs ``sb3-maddpg train --algo maddpg --env
-sb3_maddpg/SimpleSpeakerListener-v0 --seed S`` (the YAML entry as packaged, on its batched envs)
-for each seed, ``--parallel`` at a time with ``--threads`` torch threads each, and measures each
-run's wall time (the whole command: start-up, training, saving) and CPU time (its process's user
-and system time). Then it evaluates each final model (``logs/.../<env>.zip``, not a selected
+sb3_maddpg/SimpleSpeakerListener-v0 --preset batched --seed S`` (the id's YAML entry with the
+``batched`` preset over it: 32 batched worlds, one update per vector step) for each seed,
+``--parallel`` at a time with ``--threads`` torch threads each, and measures each run's wall
+time (the whole command: start-up, training, saving) and CPU time (its process's user and system
+time). Then it evaluates each final model (``logs/.../<env>.zip``, not a selected
 checkpoint) on held-out episodes (reset seeds 10,000 on, which no training run or tuning run
 saw) and prints one row per seed and the mean: steps, updates, wall and CPU seconds, and the
 touch rate (the listener's disc touching the target's at the last step: docs/results/
@@ -13,13 +14,15 @@ speaker_listener.rst).
 
     python benchmarks/time_to_headline.py --seeds 0 1 2 3 --parallel 2 --threads 1
 
-Files: ``--out/final.csv`` (one row per seed) and the training logs under ``--out/logs``.
+Files: ``--out/final.csv`` (one row per seed), ``--out/runs.json`` (the times; ``--evaluate-only``
+evaluates those runs again) and the training logs under ``--out/logs``.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import os
 import pathlib
 import subprocess
@@ -36,20 +39,21 @@ ENV_ID = "sb3_maddpg/SimpleSpeakerListener-v0"
 METRICS = ["target_touched", "target_reached", "target_nearest", "target_distance", "return"]
 
 
-def train_command(seed: int, threads: int, log_folder: pathlib.Path) -> list[str]:
+def train_command(seed: int, threads: int, log_folder: pathlib.Path, params: list[str]) -> list[str]:
     cli = pathlib.Path(sys.executable).with_name("sb3-maddpg")
     options = ["--seed", str(seed), "--num-threads", str(threads), "-f", str(log_folder), "--log-interval", "-1"]
-    return [str(cli), "train", "--algo", "maddpg", "--env", ENV_ID, *options]
+    command = [str(cli), "train", "--algo", "maddpg", "--env", ENV_ID, "--preset", "batched", *options]
+    return [*command, *(["-params", *params] if params else [])]
 
 
-def run_seeds(seeds: list[int], threads: int, parallel: int, out: pathlib.Path) -> dict[int, dict]:
+def run_seeds(seeds: list[int], threads: int, parallel: int, out: pathlib.Path, params: list[str]) -> dict[int, dict]:
     """Each seed's command, ``parallel`` at a time: its wall seconds and its own CPU seconds (``wait4``)."""
     pending, running, runs = list(seeds), {}, {}
     while pending or running:
         while pending and len(running) < parallel:
             seed = pending.pop(0)
             log = open(out / f"train_seed{seed}.log", "w")  # noqa: SIM115  (closed when the run ends)
-            command = train_command(seed, threads, out / "logs" / f"seed{seed}")
+            command = train_command(seed, threads, out / "logs" / f"seed{seed}", params)
             process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
             running[process.pid] = (seed, time.perf_counter(), log)
         pid, status, usage = os.wait4(-1, 0)
@@ -59,14 +63,18 @@ def run_seeds(seeds: list[int], threads: int, parallel: int, out: pathlib.Path) 
             raise RuntimeError(f"seed {seed} failed: see {out / f'train_seed{seed}.log'}")
         wall, cpu = time.perf_counter() - start, usage.ru_utime + usage.ru_stime
         runs[seed] = {"wall_s": round(wall, 1), "cpu_s": round(cpu, 1)}
+        print(f"seed {seed}: {runs[seed]}", flush=True)
+        (out / "runs.json").write_text(json.dumps(runs))
     return runs
 
 
-def evaluate(seed: int, out: pathlib.Path, episodes: int) -> dict:
-    (path,) = (out / "logs" / f"seed{seed}").glob("maddpg/*_1/*.zip")
+def evaluate(seed: int, out: pathlib.Path, episodes: int, first_episode_seed: int) -> dict:
+    name = ENV_ID.replace("/", "-")  # rl-zoo3's folder and file name of the final model
+    path = out / "logs" / f"seed{seed}" / "maddpg" / f"{name}_1" / f"{name}.zip"
     model = MADDPG.load(path, device="cpu")
-    result = evaluate_agents(model, gym.make(ENV_ID), episodes, seed=10_000)
-    return {"steps": model.num_timesteps, "updates": model._n_updates, **{m: result.mean(m) for m in METRICS}}
+    result = evaluate_agents(model, gym.make(ENV_ID), episodes, seed=first_episode_seed)
+    summary = result.summary()
+    return {"steps": model.num_timesteps, "updates": model._n_updates, **{m: summary[m] for m in METRICS}}
 
 
 def show(value: object) -> str:
@@ -80,10 +88,18 @@ def main() -> None:
     parser.add_argument("--parallel", type=int, default=2, help="runs at a time")
     parser.add_argument("--episodes", type=int, default=200, help="held-out evaluation episodes per model")
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/time_to_headline"))
+    parser.add_argument(
+        "--episode-seed", type=int, default=10_000, help="reset seed of the first evaluation episode (tuning: 100000)"
+    )
+    parser.add_argument("--params", nargs="*", default=[], help="rl-zoo3 -params overrides, such as policy_delay:1")
+    parser.add_argument("--evaluate-only", action="store_true", help="evaluate the runs of --out (its runs.json) again")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    runs = run_seeds(args.seeds, args.threads, args.parallel, args.out)
-    rows = [{"seed": s, **runs[s], **evaluate(s, args.out, args.episodes)} for s in args.seeds]
+    if args.evaluate_only:
+        runs = {int(seed): run for seed, run in json.loads((args.out / "runs.json").read_text()).items()}
+    else:
+        runs = run_seeds(args.seeds, args.threads, args.parallel, args.out, args.params)
+    rows = [{"seed": s, **runs[s], **evaluate(s, args.out, args.episodes, args.episode_seed)} for s in args.seeds]
     with open(args.out / "final.csv", "w", newline="") as file:
         writer = csv.DictWriter(file, fieldnames=list(rows[0]))
         writer.writeheader()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -136,6 +138,27 @@ def test_zoo_train_with_n_envs_uses_the_batch_and_writes_monitor_csv(tmp_path, m
     (run,) = (tmp_path / "maddpg").glob("sb3_maddpg-SimpleSpread-v0_*")
     results = load_results(str(run))
     assert len(results) == 16 * 2 and set(results["l"]) == {25}
+
+
+def test_zoo_evaluates_a_batched_run_on_one_batched_world_so_eval_callback_does_not_warn(tmp_path, monkeypatch):
+    from sb3_maddpg.common import vec_env as vec_env_module
+    from sb3_maddpg.zoo import cli
+
+    made = []
+    original = vec_env_module.make_vec_env
+
+    def spy(*args, **kwargs):
+        made.append(original(*args, **kwargs))
+        return made[-1]
+
+    monkeypatch.setattr(vec_env_module, "make_vec_env", spy)
+    params = ["n_envs:4", "learning_starts:50", "batch_size:32", "buffer_size:2000"]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        cli.main(["train", "--algo", "maddpg", "--env", SPREAD, "-f", str(tmp_path), "-n", "400", "--seed", "0",
+                  "--eval-freq", "200", "--eval-episodes", "1", "-params", *params])  # fmt: skip
+    assert sorted(venv.num_envs for venv in made) == [1, 4] and all(isinstance(venv, BatchedVecEnv) for venv in made)
+    assert not [w for w in caught if "not of the same type" in str(w.message)]
 
 
 def test_noise_drawn_in_one_call_trains_bit_for_bit_as_sb3s_per_env_noise():

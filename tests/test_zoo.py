@@ -24,6 +24,7 @@ from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckA
 from torch import nn
 
 from sb3_maddpg import IDDPG, MADDPG
+from sb3_maddpg.common.vec_env import BatchedVecEnv
 from sb3_maddpg.envs import env_ids
 from sb3_maddpg.zoo import cli, presets, registration, samplers
 
@@ -49,8 +50,11 @@ def run_folders(log_folder, algo="maddpg"):
 @pytest.mark.parametrize("algo", ["maddpg", "iddpg", "matd3"])
 def test_yaml_covers_every_env_and_logs_success_where_the_env_has_it(algo):
     entries = read_yaml(algo)
-    assert set(entries) == {*env_ids(), "paper"}
+    assert set(entries) == {*env_ids(), "paper", "batched"}
     for name, entry in entries.items():
+        if name == "batched":  # an overlay of the id's entry (--preset batched), not a whole entry
+            assert set(entry) == {"n_timesteps", "n_envs", "train_freq", "gradient_steps", "learning_rate"}
+            continue
         assert entry["policy"] == "MlpPolicy" and entry["n_timesteps"] > 0, name
         if name == "paper":
             assert "monitor_kwargs" not in entry  # a preset for every env, with or without success
@@ -86,6 +90,14 @@ def test_speaker_listener_entry_is_the_fast_preset_with_relaxed_moves_twin_criti
     assert entry["batch_size"] == presets.PAPER_HYPERPARAMS["batch_size"]  # the rest is the fast preset
     fast = {k: v for k, v in presets.FAST_HYPERPARAMS.items() if k != "batch_size"}
     assert {k: entry[k] for k in fast} == fast
+
+
+def test_zoo_reads_a_learning_rate_from_start_to_end(tmp_path):
+    """rl-zoo3 alone cannot split ``lin_1e-3_1e-4``; the package's algorithms read it as 1e-3 falling to 1e-4."""
+    zoo("train", "--algo", "maddpg", "--env", ENV, "-f", tmp_path, "-n", 100, "--eval-freq", -1, "--seed", 0,
+        "-params", "learning_rate:'lin_1e-3_1e-4'", *TINY)  # fmt: skip
+    model = MADDPG.load(tmp_path / "maddpg" / f"{DASHED}_1" / f"{DASHED}.zip")
+    assert model.lr_schedule(1.0) == pytest.approx(1e-3) and model.lr_schedule(0.0) == pytest.approx(1e-4)
 
 
 def test_the_python_preset_builds_the_paper_model():
@@ -140,6 +152,25 @@ def test_preset_paper_reaches_the_model(tmp_path, algo, monkeypatch):
     assert model.policy.net_arch == [64, 64] and model.policy.activation_fn is nn.ReLU
     assert model.learning_starts == 100  # the user's -params win over the preset's 25,600
     assert config["env_kwargs"] == {"max_cycles": 25}
+
+
+def test_preset_batched_on_speaker_listener_builds_the_time_to_headline_run(tmp_path, monkeypatch):
+    """``benchmarks/time_to_headline.py``'s run: the id's entry with 32 batched worlds, one update per vector
+    step and the learning rate falling from 1e-3 to 1e-4 (docs/results/speaker_listener.rst)."""
+    built = {}
+    real_setup = ExperimentManager.setup_experiment
+
+    def setup_and_stop(self):
+        built["model"], _ = real_setup(self)
+        return None, None
+
+    monkeypatch.setattr(ExperimentManager, "setup_experiment", setup_and_stop)
+    zoo("train", "--algo", "maddpg", "--env", SPEAKER, "-f", tmp_path, "--preset", "batched")
+    model = built["model"]
+    assert isinstance(model.get_env(), BatchedVecEnv) and model.n_envs == 32
+    assert (model.train_freq.frequency, model.gradient_steps, model.batch_size, model.policy_delay) == (1, 1, 1024, 2)
+    assert model.lr_schedule(1.0) == pytest.approx(1e-3) and model.lr_schedule(0.0) == pytest.approx(1e-4)
+    assert model.policy.simplex_actions and model.policy.n_critics == 2 and model.policy.net_arch == [128, 128]
 
 
 # -- the command line ------------------------------------------------------------------------------------

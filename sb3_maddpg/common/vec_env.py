@@ -310,15 +310,18 @@ def make_vec_env(
     )
 
 
-def _zoo_make_vec_env(env_id: str, sb3_make: Callable[..., VecEnv], env_fn: Any, **kwargs: Any) -> VecEnv:
+def _zoo_make_vec_env(
+    env_id: str, sb3_make: Callable[..., VecEnv], batch_one: bool, env_fn: Any, **kwargs: Any
+) -> VecEnv:
     """rl-zoo3's ``make_vec_env(make_env, ...)`` call, answered with the batched form where there is one.
 
     One env stays SB3's single env: the batch gains nothing there, and a one-env command-line run
     keeps the bits it had before batched envs existed (and resumes bit-identically, see
-    :class:`~sb3_maddpg.common.episodes.EpisodeRecorder`).
+    :class:`~sb3_maddpg.common.episodes.EpisodeRecorder`). Only ``batch_one`` (the evaluation env
+    of a batched training run, which SB3's ``EvalCallback`` wants of the same type) batches one world.
     """
     batchable = (
-        kwargs.get("n_envs", 1) > 1
+        (kwargs.get("n_envs", 1) > 1 or batch_one)
         and kwargs.get("wrapper_class") is None
         and kwargs.get("vec_env_cls") in (None, DummyVecEnv)
     )
@@ -346,7 +349,8 @@ def use_batched_envs_in_rl_zoo3() -> None:
     @functools.wraps(original)
     def create_envs(self: Any, n_envs: int, eval_env: bool = False, no_log: bool = False) -> VecEnv:
         sb3_make = exp_manager.make_vec_env
-        exp_manager.make_vec_env = functools.partial(_zoo_make_vec_env, self.env_name.gym_id, sb3_make)
+        batch_one = eval_env and self.n_envs > 1
+        exp_manager.make_vec_env = functools.partial(_zoo_make_vec_env, self.env_name.gym_id, sb3_make, batch_one)
         try:
             return original(self, n_envs, eval_env=eval_env, no_log=no_log)
         finally:

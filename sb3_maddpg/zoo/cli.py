@@ -269,7 +269,7 @@ def _prepare_train(argv: list[str]) -> list[str]:
     argv = [*front, *argv]
     if preset:
         if algo not in ZOO_ALGOS:
-            raise SystemExit(f"sb3-maddpg: --preset needs --algo maddpg or iddpg, not {algo!r}.")
+            raise SystemExit(f"sb3-maddpg: --preset needs --algo {', '.join(ZOO_ALGOS)}, not {algo!r}.")
         argv = _merge_params(argv, preset_params(algo, preset))
     return argv
 

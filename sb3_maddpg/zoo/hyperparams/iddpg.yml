@@ -36,6 +36,20 @@ paper:
   env_kwargs:
     max_cycles: 25
 
+# Many worlds, few updates (select with `sb3-maddpg train --preset batched ...`): 32 batched
+# worlds (the MPE ids step them in one batch: docs/envs/mpe.rst), one update per vector step (32
+# env steps an update, against 4 in the entries below), Adam's step falling linearly from 1e-3 to
+# 1e-4, 480,000 steps (15,000 updates). It goes over the id's own entry. On speaker-listener
+# (benchmarks/time_to_headline.py, docs/results/speaker_listener.rst, "Time to the headline")
+# MADDPG's four seeds trained in 8 minutes each on one core, touching the target at the end of
+# 45.5 % of held-out episodes (MADDPG's entry for the id: 77 % in about 32 CPU minutes).
+batched:
+  n_timesteps: !!float 4.8e5
+  n_envs: 32
+  train_freq: 1
+  gradient_steps: 1
+  learning_rate: lin_1e-3_1e-4
+
 # MPE scenarios of the paper: more frequent, smaller updates than the paper's, which learn
 # in a shorter budget (the settings of examples/speaker_listener.py).
 sb3_maddpg/SimplePush-v0: &mpe
