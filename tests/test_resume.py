@@ -147,9 +147,9 @@ def test_a_run_on_batched_envs_killed_at_a_random_moment_resumes_to_the_same_res
 def kill_and_resume(tmp_path, total, save_freq, n_envs=1):
     kill_after = random.randint(1, total // (save_freq * n_envs) - 2)  # checkpoints written before the kill, at least
     child = run_child(tmp_path, total, save_freq, n_envs=n_envs)
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 600  # a hung run, not a slow machine (a loaded one took over 120 s)
     while len(list(tmp_path.glob("rl_model_*_steps.zip"))) < kill_after and child.poll() is None:
-        assert time.monotonic() < deadline
+        assert time.monotonic() < deadline, f"no {kill_after} checkpoints in 600 s"
         time.sleep(0.01)
     time.sleep(random.uniform(0.0, 0.05))
     killed = child.poll() is None
