@@ -329,7 +329,7 @@ class ResumableCheckpointCallback(CheckpointCallback):
     def _init_callback(self) -> None:
         super()._init_callback()
         remove_stale_temporaries(self.save_path)
-        if not isinstance(base_vec_env(self.model.get_env()), BatchedVecEnv) and not add_episode_recorders(self.model):
+        if not add_episode_recorders(self.model):
             warnings.warn(
                 "The VecEnv's envs do not record their episodes (make it with wrapper_class=EpisodeRecorder): "
                 "checkpoints will resume, but not bit-identically.",

@@ -18,6 +18,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 
 from sb3_maddpg.common.safe_serialization import from_plain, to_plain
+from sb3_maddpg.common.vec_env import BatchedVecEnv
 
 
 # -- env state: the episode so far ------------------------------------------------------------------
@@ -132,12 +133,15 @@ def add_episode_recorders(model: BaseAlgorithm) -> bool:
     """Make every env of ``model`` record its episode (see :class:`EpisodeRecorder`).
 
     A ``DummyVecEnv``'s envs are wrapped in place; the current episode of each is the one its
-    seeded reset began (SB3 seeds env ``i`` with ``seed + i``). Other VecEnvs must have been made
-    with the recorder.
+    seeded reset began (SB3 seeds env ``i`` with ``seed + i``). A ``BatchedVecEnv`` needs none: a
+    checkpoint holds its state itself (:mod:`~sb3_maddpg.common.batch_state`). Other VecEnvs must
+    have been made with the recorder.
 
-    :return: whether every env records its episode
+    :return: whether every env's state can be rebuilt at a checkpoint
     """
     venv = base_vec_env(model.get_env())
+    if isinstance(venv, BatchedVecEnv):
+        return True
     if isinstance(venv, DummyVecEnv):
         for i, env in enumerate(venv.envs):
             if not _find_recorder(env):

@@ -51,6 +51,7 @@ class BatchedVecEnv(VecEnv):
         team_reward: str = "mean",
         monitor_file: str | None = None,
         info_keywords: tuple[str, ...] = (),
+        made_with: dict[str, Any] | None = None,
     ) -> None:
         if team_reward not in TEAM_REWARDS:
             raise ValueError(f"team_reward must be one of {TEAM_REWARDS}, got {team_reward!r}.")
@@ -71,7 +72,7 @@ class BatchedVecEnv(VecEnv):
         self.info_keywords = tuple(info_keywords)
         self._results_writer: ResultsWriter | None = None
         #: The id and keywords ``make_vec_env`` made it with: a checkpoint's env state applies to such an env only.
-        self.made_with: dict[str, Any] | None = None
+        self.made_with = made_with
         if monitor_file is not None:
             header = {"t_start": self._t_start, "env_id": str(batch.metadata.get("name"))}
             self._results_writer = ResultsWriter(monitor_file, header=header, extra_keys=self.info_keywords)
@@ -242,8 +243,7 @@ def _batched_vec_env(
     """The batched form of :func:`make_vec_env`: one Monitor file, world ``i`` seeded ``seed + start_index + i``."""
     monitor_file = None if monitor_dir is None else os.path.join(monitor_dir, str(start_index))
     info_keywords = tuple((monitor_kwargs or {}).get("info_keywords", ()))
-    vec_env = BatchedVecEnv(batch, team_reward, monitor_file, info_keywords)
-    vec_env.made_with = made_with
+    vec_env = BatchedVecEnv(batch, team_reward, monitor_file, info_keywords, made_with)
     if seed is not None:
         vec_env.seed(seed + start_index)
     return vec_env

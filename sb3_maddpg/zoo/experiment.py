@@ -56,7 +56,8 @@ class ExperimentManager(exp_manager.ExperimentManager):
         learning rates (:func:`~sb3_maddpg.common.schedules.make_schedule`), which rl-zoo3 cannot split."""
         rate = hyperparams.get("learning_rate")
         if self.algo in ZOO_ALGOS and isinstance(rate, str) and rate.count("_") > 1:
-            return {**super()._preprocess_schedules({**hyperparams, "learning_rate": 1.0}), "learning_rate": rate}
+            others = {key: value for key, value in hyperparams.items() if key != "learning_rate"}
+            return {**super()._preprocess_schedules(others), "learning_rate": rate}
         return super()._preprocess_schedules(hyperparams)
 
     def create_callbacks(self) -> None:
