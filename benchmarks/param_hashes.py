@@ -8,7 +8,9 @@ trees run here, now, each in its own subprocess that imports ``sb3_maddpg`` (and
 
 The cases are those of the earlier before/after checks (tanh, discrete, simplex, ensemble, IDDPG with
 two envs, the TD3 options, speaker-listener tanh and discrete), plus the policy's other layouts
-(inferred policies, shared parameters, the branched critic, a local IDDPG critic with discrete actions).
+(inferred policies, shared parameters, the branched critic, a local IDDPG critic with discrete actions),
+and two on the package's batched worlds (``sb3_maddpg.make_vec_env``: speaker-listener, and the rover
+with a critic that reads the global state).
 A case's digest is the SHA-256 of the sorted per-tensor digests of the policy's state dict, so a
 renamed state-dict key alone does not count as a difference; renamed keys are reported separately.
 
@@ -59,7 +61,12 @@ CASES: dict[str, tuple[str, str, dict[str, Any], int, dict[str, Any]]] = {
     "shared": ("MADDPG", SPREAD, {}, 1, {"policy_kwargs": {"share_parameters": True, "n_critics": 2}}),
     "branched_critic": ("MADDPG", SPREAD, {}, 1, {"policy_kwargs": {"critic_branch_size": 32}}),
     "iddpg_discrete": ("IDDPG", SPEAKER_LISTENER, {"continuous_actions": False}, 1, {}),
+    # The package's batched worlds (BatchedVecEnv), where the cases above use SB3's DummyVecEnv.
+    "batched_speaker_listener": ("MADDPG", SPEAKER_LISTENER, {}, 4, {"policy_kwargs": {"simplex_actions": True}}),
+    "batched_rover_state_critic": ("MADDPG", "sb3_maddpg/RoverDomain-v0", {}, 4, {}),
 }
+#: The cases trained on ``sb3_maddpg.make_vec_env``'s batched worlds.
+BATCHED_CASES = ("batched_speaker_listener", "batched_rover_state_critic")
 
 
 def _import_tree(tree: pathlib.Path) -> None:
@@ -94,6 +101,8 @@ def _run_case(name: str, timesteps: int) -> dict[str, Any]:
     import sb3_maddpg
 
     algo, env_id, env_kwargs, n_envs, kwargs = CASES[name]
+    if name in BATCHED_CASES:
+        make_vec_env = sb3_maddpg.make_vec_env
     env = (
         make_vec_env(env_id, n_envs=n_envs, seed=0, env_kwargs=env_kwargs)
         if n_envs > 1

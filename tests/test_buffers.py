@@ -114,3 +114,38 @@ def test_a_sample_without_the_team_fields_draws_the_same_transitions(optimize_me
     for name in ("observations", "actions", "next_observations", "agent_rewards", "agent_dones"):
         assert th.equal(getattr(agents_only, name), getattr(full, name)), name
     assert "_sample_team" not in vars(buffer)  # nothing of the call is kept (or saved with the buffer)
+
+
+@pytest.mark.parametrize("env_id", ["sb3_maddpg/RoverDomain-v0", "sb3_maddpg/SimpleTag-v0"])
+@pytest.mark.parametrize("handle_timeout_termination", [True, False])
+def test_a_batched_step_is_stored_as_its_info_dicts_would_be(env_id, handle_timeout_termination):
+    from sb3_maddpg import make_vec_env
+    from sb3_maddpg.common.buffers import BatchedInfos
+
+    venv = make_vec_env(env_id, n_envs=3, seed=0, env_kwargs=dict(max_cycles=7))  # episodes end within the test
+    venv.action_space.seed(0)
+    state_dim = venv.agent_spec.state_dim
+    buffers = [
+        MultiAgentReplayBuffer(
+            600,
+            venv.observation_space,
+            venv.action_space,
+            n_envs=3,
+            handle_timeout_termination=handle_timeout_termination,
+            state_dim=state_dim,
+        )
+        for _ in range(2)
+    ]
+    obs, ended = venv.reset(), 0
+    for _ in range(20):
+        actions = np.stack([venv.action_space.sample() for _ in range(3)])
+        next_obs, rewards, dones, infos = venv.step(actions)
+        assert isinstance(infos, BatchedInfos)
+        buffers[0].add(obs, next_obs, actions, rewards, dones, infos)
+        buffers[1].add(obs, next_obs, actions, rewards, dones, [dict(info) for info in infos])  # a plain list
+        obs, ended = next_obs, ended + int(dones.sum())
+    assert ended > 0
+    stored = ["agent_rewards", "agent_dones", "dones", "timeouts", *(["states", "next_states"] if state_dim else [])]
+    for name in stored:
+        np.testing.assert_array_equal(getattr(buffers[0], name), getattr(buffers[1], name), err_msg=name)
+    assert buffers[0].agent_rewards[:20].any() or buffers[0].states[:20].any()  # the rover's rewards are sparse

@@ -32,6 +32,36 @@ class MultiAgentReplayBufferSamples(NamedTuple):
     discounts: th.Tensor | None = None  # SB3's n-step field; always None here
 
 
+class BatchedInfos(list):
+    """SB3's list of per-env info dicts that also holds their per-agent values as ``(n_envs, ...)`` arrays.
+
+    :class:`~sb3_maddpg.common.vec_env.BatchedVecEnv` returns its infos as one, so that
+    :meth:`MultiAgentReplayBuffer.add` stores a step of every world in a few array writes, not in a
+    loop over the worlds. The dicts hold rows of these arrays. A wrapper that builds a new list of
+    infos (``VecMonitor`` does) passes on a plain list, which the buffer reads dict by dict.
+
+    :param infos: the info dicts, one per env
+    :param agent_rewards: ``(n_envs, N)`` each agent's reward
+    :param agent_terminations: ``(n_envs, N)`` each agent's termination
+    :param truncated: ``(n_envs,)`` ``info["TimeLimit.truncated"]``
+    :param states: ``(n_envs, state_dim)`` ``info["state"]``, when the env has a global state
+    :param next_states: ``(n_envs, state_dim)`` ``info["next_state"]``
+    """
+
+    def __init__(
+        self,
+        infos: list[dict[str, Any]],
+        agent_rewards: np.ndarray,
+        agent_terminations: np.ndarray,
+        truncated: np.ndarray,
+        states: np.ndarray | None = None,
+        next_states: np.ndarray | None = None,
+    ) -> None:
+        super().__init__(infos)
+        self.agent_rewards, self.agent_terminations, self.truncated = agent_rewards, agent_terminations, truncated
+        self.states, self.next_states = states, next_states
+
+
 class MultiAgentReplayBuffer(ReplayBuffer):
     """A :class:`~stable_baselines3.common.buffers.ReplayBuffer` that also keeps each agent's
     reward and termination (from the ``agent_rewards`` / ``agent_terminations`` infos of
@@ -110,10 +140,35 @@ class MultiAgentReplayBuffer(ReplayBuffer):
         done: np.ndarray,
         infos: list[dict[str, Any]],
     ) -> None:
+        if isinstance(infos, BatchedInfos):
+            self._add_agent_values(infos, done)
+        else:
+            self._add_agent_values_per_env(infos, reward, done)
+        if self.n_sub_policies > 1:
+            if self.current_sub_policies is None:
+                raise RuntimeError(
+                    "This buffer keeps sub-policy indices (n_sub_policies > 1): set buffer.current_sub_policies "
+                    "to the (n_envs, n_agents) indices that acted before add(); MADDPG does this itself."
+                )
+            self.sub_policies[self.pos] = self.current_sub_policies
+        super().add(obs, next_obs, action, reward, done, infos)
+
+    def _add_agent_values(self, infos: BatchedInfos, done: np.ndarray) -> None:
+        """Each agent's reward and termination (and the states) of every env, from the batch's arrays."""
+        # The episode ended without a time limit: a termination, whatever the per-agent flags say
+        # (an outer wrapper may end it); a time limit ends nothing unless timeouts are not handled.
+        truncated = infos.truncated if self.handle_timeout_termination else False
+        team_terminated = done.astype(np.float32) * (1.0 - np.asarray(truncated, dtype=np.float32))
+        self.agent_rewards[self.pos] = infos.agent_rewards
+        self.agent_dones[self.pos] = np.maximum(infos.agent_terminations, team_terminated[:, None])
+        if self.state_dim is not None:
+            self.states[self.pos] = infos.states
+            self.next_states[self.pos] = infos.next_states
+
+    def _add_agent_values_per_env(self, infos: list[dict[str, Any]], reward: np.ndarray, done: np.ndarray) -> None:
+        """The same from the info dicts of any VecEnv, one env at a time."""
         pos = self.pos
         for env_idx, info in enumerate(infos):
-            # The episode ended without a time limit: a termination, whatever the per-agent flags say
-            # (an outer wrapper may end it); a time limit ends nothing unless timeouts are not handled.
             truncated = self.handle_timeout_termination and info.get("TimeLimit.truncated", False)
             team_terminated = float(done[env_idx]) * (1.0 - float(truncated))
             agent_rewards = info.get("agent_rewards")
@@ -127,14 +182,6 @@ class MultiAgentReplayBuffer(ReplayBuffer):
             if self.state_dim is not None:
                 self.states[pos, env_idx] = info["state"]
                 self.next_states[pos, env_idx] = info["next_state"]
-        if self.n_sub_policies > 1:
-            if self.current_sub_policies is None:
-                raise RuntimeError(
-                    "This buffer keeps sub-policy indices (n_sub_policies > 1): set buffer.current_sub_policies "
-                    "to the (n_envs, n_agents) indices that acted before add(); MADDPG does this itself."
-                )
-            self.sub_policies[pos] = self.current_sub_policies
-        super().add(obs, next_obs, action, reward, done, infos)
 
     def sample(
         self, batch_size: int, env: VecNormalize | None = None, team: bool = True

@@ -31,6 +31,7 @@ from stable_baselines3.common.monitor import Monitor, ResultsWriter
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
+from sb3_maddpg.common.buffers import BatchedInfos
 from sb3_maddpg.envs.joint_env import TEAM_REWARDS, load_entry_point, success_of
 from sb3_maddpg.envs.registration import BATCHED_ENV_TABLE, NAMESPACE
 
@@ -124,8 +125,10 @@ class BatchedVecEnv(VecEnv):
         self._returns += agent_rewards
         self._lengths += 1
         next_state = self.batch.state() if self._has_state else None
-        # One dict per world is SB3's protocol; build them from rows and lists made in a few numpy calls.
-        infos: list[dict[str, Any]] = [
+        timeouts = dones & ~terminated
+        # One dict per world is SB3's protocol; build them from rows and lists made in a few numpy calls. The list
+        # holds the arrays too, for the replay buffer (BatchedInfos).
+        info_dicts: list[dict[str, Any]] = [
             {
                 "agent_rewards": rewards,
                 "agent_terminations": terms,
@@ -138,10 +141,11 @@ class BatchedVecEnv(VecEnv):
                 terminations,
                 truncations,
                 self._metric_dicts(metrics),
-                (dones & ~terminated).tolist(),
+                timeouts.tolist(),
                 strict=True,
             )
         ]
+        infos = BatchedInfos(info_dicts, agent_rewards, terminations, timeouts, self._state, next_state)
         if next_state is not None:
             for i, info in enumerate(infos):
                 info["state"], info["next_state"] = self._state[i], next_state[i]
