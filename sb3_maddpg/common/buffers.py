@@ -157,10 +157,10 @@ class MultiAgentReplayBuffer(ReplayBuffer):
         """Each agent's reward and termination (and the states) of every env, from the batch's arrays."""
         # The episode ended without a time limit: a termination, whatever the per-agent flags say
         # (an outer wrapper may end it); a time limit ends nothing unless timeouts are not handled.
-        truncated = infos.truncated if self.handle_timeout_termination else False
-        team_terminated = done.astype(np.float32) * (1.0 - np.asarray(truncated, dtype=np.float32))
+        ended = np.asarray(done, dtype=bool)
+        team_terminated = ended & ~infos.truncated if self.handle_timeout_termination else ended
         self.agent_rewards[self.pos] = infos.agent_rewards
-        self.agent_dones[self.pos] = np.maximum(infos.agent_terminations, team_terminated[:, None])
+        self.agent_dones[self.pos] = infos.agent_terminations | team_terminated[:, None]
         if self.state_dim is not None:
             self.states[self.pos] = infos.states
             self.next_states[self.pos] = infos.next_states
