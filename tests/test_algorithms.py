@@ -140,6 +140,34 @@ def test_split_first_layer_matches_the_plain_critic(algo, n_critics):
     assert all(p.requires_grad for p in policy.critic.parameters())
 
 
+@pytest.mark.parametrize(
+    "policy_kwargs",
+    [dict(n_critics=2), dict(n_critics=3), dict(n_critics=2, share_parameters=True), dict(n_critics=1)],
+    ids=["twin", "three", "shared_twin", "single"],
+)
+@pytest.mark.parametrize("algo", [MADDPG, IDDPG])
+def test_q1_forward_is_the_first_critic_of_the_actor_pass(algo, policy_kwargs):
+    """The actor update's Q-values (SB3's q1_forward) equal the first critic of the full actor pass,
+    value and gradient bit for bit, and evaluate no other critic."""
+    policy = algo("MlpPolicy", SPREAD, policy_kwargs=policy_kwargs, **FAST).policy
+    obs, actions = th.randn(7, 3, 18), th.rand(7, 3, 5) * 2 - 1
+    own = (th.rand(3, 7, 5) * 2 - 1).requires_grad_(True)
+    context = policy.critic.context(obs, None)
+    full = policy.critic(context, actions, own_actions=own)
+    (full_grad,) = th.autograd.grad(full[0].sum(), own)
+    first = policy.critic.q1_forward(context, actions, own)
+    (first_grad,) = th.autograd.grad(first.sum(), own)
+    assert first.shape == (3, 7)
+    assert th.equal(first, full[0]) and th.equal(first_grad, full_grad)
+    assert all(p.grad is None for p in policy.critic.parameters())
+    if policy.critic.split_first_layer and policy_kwargs["n_critics"] > 1:
+        with th.no_grad():  # NaN in the other critics reaches the gradient (0 * NaN) if they are evaluated
+            for layer in list(policy.critic.qf)[::2]:
+                layer.weight[3:] = float("nan")
+        again = policy.critic.q1_forward(context, actions, own)
+        assert th.equal(again, first) and th.equal(th.autograd.grad(again.sum(), own)[0], first_grad)
+
+
 def test_train_changes_every_agents_networks_and_tracks_targets():
     model = MADDPG("MlpPolicy", SPREAD, **FAST).learn(100)
     before = {k: v.clone() for k, v in model.policy.state_dict().items()}

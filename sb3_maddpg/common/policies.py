@@ -205,12 +205,24 @@ class CentralisedCritic(nn.Module):
         if own_actions is None:
             return self._q_values(context, self.joint_actions(actions, None))
         if self.split_first_layer and actions.dim() == 3:
-            return self._q_values_own_slot(context, actions, own_actions)
+            return self._q_values_own_slot(context, actions, own_actions, self.n_critics)
         self.requires_grad_(False)
         try:
             return self._q_values(context, self.joint_actions(actions, own_actions))
         finally:
             self.requires_grad_(True)
+
+    def q1_forward(self, context: th.Tensor, actions: th.Tensor, own_actions: th.Tensor) -> th.Tensor:
+        """Each agent's first critic at its own action ``own_actions[i]``: the actor update's Q-values.
+
+        As SB3's ``ContinuousCritic.q1_forward`` (TD3's actor loss reads only the first critic), the
+        other critics are not evaluated. Arguments as :meth:`forward` with ``own_actions``.
+
+        :return: ``(N, B)``
+        """
+        if self.split_first_layer and actions.dim() == 3:
+            return self._q_values_own_slot(context, actions, own_actions, 1)[0]
+        return self(context, actions, own_actions=own_actions)[0]
 
     def _q_values(self, context: th.Tensor, critic_actions: th.Tensor) -> th.Tensor:
         n_rows = (self.n_critics, self.n_agents, -1)
@@ -223,28 +235,37 @@ class CentralisedCritic(nn.Module):
             return self.qf(inputs.flatten(0, 1).unsqueeze(0).expand(self.n_critics, -1, -1)).view(n_rows)
         return self.qf(self._per_critic(inputs)).view(n_rows)
 
-    def _q_values_own_slot(self, context: th.Tensor, actions: th.Tensor, own_actions: th.Tensor) -> th.Tensor:
-        """The actor update's Q-values with the first layer split at the own slot.
+    def _q_values_own_slot(
+        self, context: th.Tensor, actions: th.Tensor, own_actions: th.Tensor, n_critics: int
+    ) -> th.Tensor:
+        """The actor update's Q-values of each agent's first ``n_critics`` critics, with the first layer
+        split at the own slot.
 
         The pre-activation at the buffer's joint action needs no gradient; the own slot's change,
         ``(mu_i(o_i) - a_i) W_i,own``, carries it. The backward pass then reads only the own slot's
         rows of the first layer instead of the whole centralised input, and skips every critic
         weight gradient: the part of the update that grows with N.
         """
+        members = n_critics * self.n_agents  # critic k of agent i is member k * N + i: the first ones
         first = self.qf[0]
-        weight = first.weight.detach()
+        weight, bias = first.weight.detach()[:members], first.bias.detach()[:members]
         with th.no_grad():
-            critic_actions = self._per_critic(self.joint_actions(actions, None))
-            hidden = _first_layer(self._per_critic(context), critic_actions, weight, first.bias)
-        own_weight = weight[self.member_index, self.own_action_rows]  # (n_critics * N, A, H)
-        hidden = hidden + th.bmm(self._per_critic(own_actions - actions.transpose(0, 1)), own_weight)
-        return _rest_of_mlp(self.qf, hidden, detach=True).view(self.n_critics, self.n_agents, -1)
+            critic_actions = self._per_critic(self.joint_actions(actions, None), n_critics)
+            hidden = _first_layer(self._per_critic(context, n_critics), critic_actions, weight, bias)
+        own_weight = weight[self.member_index[:members], self.own_action_rows[:members]]  # (members, A, H)
+        own_change = self._per_critic(own_actions - actions.transpose(0, 1), n_critics)
+        hidden = hidden + th.bmm(own_change, own_weight)
+        return _rest_of_mlp(self.qf, hidden, detach=True, members=members).view(n_critics, self.n_agents, -1)
 
-    def _per_critic(self, rows: th.Tensor) -> th.Tensor:
-        """``(N, ...)`` inputs of the N agents' critics to ``(n_critics * N, ...)``, one copy per critic."""
-        if self.n_critics == 1:
+    def _per_critic(self, rows: th.Tensor, n_critics: int | None = None) -> th.Tensor:
+        """``(N, ...)`` inputs of the N agents' critics to ``(n_critics * N, ...)``, one copy per critic.
+
+        :param n_critics: the copies; ``None``: every critic
+        """
+        n_critics = self.n_critics if n_critics is None else n_critics
+        if n_critics == 1:
             return rows
-        return rows.unsqueeze(0).expand(self.n_critics, *rows.shape).reshape(-1, *rows.shape[1:])
+        return rows.unsqueeze(0).expand(n_critics, *rows.shape).reshape(-1, *rows.shape[1:])
 
 
 class LocalCritic(CentralisedCritic):
@@ -286,15 +307,16 @@ def _first_layer(context: th.Tensor, critic_actions: th.Tensor, weight: th.Tenso
     return hidden.baddbmm_(critic_actions, weight[:, context_dim:])  # in place: no copy of the (N, B, H) sum
 
 
-def _rest_of_mlp(mlp: BatchedMLP, hidden: th.Tensor, detach: bool = False) -> th.Tensor:
+def _rest_of_mlp(mlp: BatchedMLP, hidden: th.Tensor, detach: bool = False, members: int | None = None) -> th.Tensor:
     """The layers after the first, on the first layer's pre-activation; ``(members, B)``.
 
     :param detach: use the weights without recording their gradients (the actor update's pass)
+    :param members: with ``detach``, only the first ``members`` networks (``hidden`` holds their rows)
     """
     layers: list[Callable[[th.Tensor], th.Tensor]] = list(mlp)[1:]
     for module in layers:
         if isinstance(module, BatchedLinear) and detach:
-            hidden = th.baddbmm(module.bias.detach(), hidden, module.weight.detach())
+            hidden = th.baddbmm(module.bias.detach()[:members], hidden, module.weight.detach()[:members])
         else:
             hidden = module(hidden)
     return hidden.squeeze(-1)

@@ -262,7 +262,7 @@ class MADDPG(MultiAgentOffPolicyAlgorithm):
             # averaged over the agent's K sub-policies
             outputs = self.actor(features, sub_policies)
             own_actions = policy.differentiable_actions(outputs, **gumbel)
-            actor_q = self.critic(context, actions, own_actions=own_actions)[0]  # no critic weight gradients
+            actor_q = self.critic.q1_forward(context, actions, own_actions)  # no critic weight gradients
             actor_loss = sub_policy_mean(
                 -actor_q + self.actor_reg * policy.output_l2(outputs), sub_policies, self.n_sub_policies
             )
