@@ -2,17 +2,17 @@
 
 The MADDPG paper's headline (Lowe et al., 2017, cooperative communication): the listener reaches
 the target in about 80 % of the episodes. This runs ``sb3-maddpg train --algo maddpg --env
-sb3_maddpg/SimpleSpeakerListener-v0 --preset batched --seed S`` (the id's YAML entry with the
-``batched`` preset over it: 32 batched worlds, one update per vector step) for each seed,
-``--parallel`` at a time with ``--threads`` torch threads each, and measures each run's wall
-time (the whole command: start-up, training, saving) and CPU time (its process's user and system
-time). Then it evaluates each final model (``logs/.../<env>.zip``, not a selected
+sb3_maddpg/SimpleSpeakerListener-v0 --seed S`` (the id's YAML entry: 64 batched worlds, one
+update per vector step, a team critic; ``--preset batched`` puts that preset over it) for each
+seed, ``--parallel`` at a time with ``--threads`` torch threads each, and measures each run's
+wall time (the whole command: start-up, training, saving) and CPU time (its process's user and
+system time). Then it evaluates each final model (``logs/.../<env>.zip``, not a selected
 checkpoint) on held-out episodes (reset seeds 10,000 on, which no training run or tuning run
 saw) and prints one row per seed and the mean: steps, updates, wall and CPU seconds, and the
 touch rate (the listener's disc touching the target's at the last step: docs/results/
 speaker_listener.rst).
 
-    python benchmarks/time_to_headline.py --seeds 0 1 2 3 --parallel 2 --threads 1
+    python benchmarks/time_to_headline.py --seeds 0 1 2 3 --parallel 1 --threads 2
 
 Files: ``--out/final.csv`` (one row per seed), ``--out/runs.json`` (the times; ``--evaluate-only``
 evaluates those runs again) and the training logs under ``--out/logs``.
@@ -39,21 +39,34 @@ ENV_ID = "sb3_maddpg/SimpleSpeakerListener-v0"
 METRICS = ["target_touched", "target_reached", "target_nearest", "target_distance", "return"]
 
 
-def train_command(seed: int, threads: int, log_folder: pathlib.Path, params: list[str]) -> list[str]:
+def train_command(
+    seed: int, threads: int, log_folder: pathlib.Path, params: list[str], preset: str | None
+) -> list[str]:
     cli = pathlib.Path(sys.executable).with_name("sb3-maddpg")
     options = ["--seed", str(seed), "--num-threads", str(threads), "-f", str(log_folder), "--log-interval", "-1"]
-    command = [str(cli), "train", "--algo", "maddpg", "--env", ENV_ID, "--preset", "batched", *options]
+    command = [
+        str(cli),
+        "train",
+        "--algo",
+        "maddpg",
+        "--env",
+        ENV_ID,
+        *(["--preset", preset] if preset else []),
+        *options,
+    ]
     return [*command, *(["-params", *params] if params else [])]
 
 
-def run_seeds(seeds: list[int], threads: int, parallel: int, out: pathlib.Path, params: list[str]) -> dict[int, dict]:
+def run_seeds(
+    seeds: list[int], threads: int, parallel: int, out: pathlib.Path, params: list[str], preset: str | None
+) -> dict[int, dict]:
     """Each seed's command, ``parallel`` at a time: its wall seconds and its own CPU seconds (``wait4``)."""
     pending, running, runs = list(seeds), {}, {}
     while pending or running:
         while pending and len(running) < parallel:
             seed = pending.pop(0)
             log = open(out / f"train_seed{seed}.log", "w")  # noqa: SIM115  (closed when the run ends)
-            command = train_command(seed, threads, out / "logs" / f"seed{seed}", params)
+            command = train_command(seed, threads, out / "logs" / f"seed{seed}", params, preset)
             process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
             running[process.pid] = (seed, time.perf_counter(), log)
         pid, status, usage = os.wait4(-1, 0)
@@ -92,13 +105,14 @@ def main() -> None:
         "--episode-seed", type=int, default=10_000, help="reset seed of the first evaluation episode (tuning: 100000)"
     )
     parser.add_argument("--params", nargs="*", default=[], help="rl-zoo3 -params overrides, such as policy_delay:1")
+    parser.add_argument("--preset", default=None, help="a preset of maddpg.yml over the id's entry, such as batched")
     parser.add_argument("--evaluate-only", action="store_true", help="evaluate the runs of --out (its runs.json) again")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     if args.evaluate_only:
         runs = {int(seed): run for seed, run in json.loads((args.out / "runs.json").read_text()).items()}
     else:
-        runs = run_seeds(args.seeds, args.threads, args.parallel, args.out, args.params)
+        runs = run_seeds(args.seeds, args.threads, args.parallel, args.out, args.params, args.preset)
     rows = [{"seed": s, **runs[s], **evaluate(s, args.out, args.episodes, args.episode_seed)} for s in args.seeds]
     with open(args.out / "final.csv", "w", newline="") as file:
         writer = csv.DictWriter(file, fieldnames=list(rows[0]))

@@ -26,7 +26,7 @@ from torch import nn
 from sb3_maddpg import IDDPG, MADDPG
 from sb3_maddpg.common.vec_env import BatchedVecEnv
 from sb3_maddpg.envs import env_ids
-from sb3_maddpg.zoo import cli, presets, registration, samplers
+from sb3_maddpg.zoo import cli, experiment, presets, registration, samplers
 
 ENV = "sb3_maddpg/SimpleSpread-v0"
 DASHED = "sb3_maddpg-SimpleSpread-v0"
@@ -75,21 +75,24 @@ def test_paper_entry_equals_the_python_preset(algo):
     assert paper == presets.PAPER_HYPERPARAMS
 
 
-def test_speaker_listener_entry_is_the_fast_preset_with_relaxed_moves_twin_critics_delay_and_large_batches():
-    """The settings of ``reproduce.py speaker_listener_simplex_td3_wide_batch1024`` (docs/results.rst)."""
+def test_speaker_listener_entry_is_the_time_to_headline_run_on_batched_worlds():
+    """``benchmarks/time_to_headline.py``'s run (docs/results/speaker_listener.rst): the relaxed moves, twin
+    critics and delay, one team critic, 2 x 256 critics and 2 x 128 actors, 64 worlds, 13,000 updates."""
     entry = read_yaml("maddpg")["sb3_maddpg/SimpleSpeakerListener-v0"]
     policy_kwargs = eval(entry.pop("policy_kwargs"), {"nn": nn})
     assert policy_kwargs == {
-        "net_arch": [128, 128],
+        "net_arch": {"pi": [128, 128], "qf": [256, 256]},
         "activation_fn": nn.ReLU,
         "n_critics": presets.TD3_OPTIONS["policy_kwargs"]["n_critics"],
         "simplex_actions": True,
+        "team_critic": True,
     }
     assert entry["policy_delay"] == presets.TD3_OPTIONS["policy_delay"]
     assert "target_policy_noise" not in entry  # it does not apply to simplex actions
-    assert entry["batch_size"] == presets.PAPER_HYPERPARAMS["batch_size"]  # the rest is the fast preset
-    fast = {k: v for k, v in presets.FAST_HYPERPARAMS.items() if k != "batch_size"}
-    assert {k: entry[k] for k in fast} == fast
+    assert entry["batch_size"] == presets.PAPER_HYPERPARAMS["batch_size"]
+    assert (entry["n_envs"], entry["train_freq"], entry["gradient_steps"]) == (64, 1, 1)
+    assert entry["learning_rate"] == "lin_1e-3_1e-4"
+    assert entry["n_timesteps"] == 64 * 13_000
 
 
 def test_zoo_reads_a_learning_rate_from_start_to_end(tmp_path):
@@ -108,11 +111,12 @@ def test_the_python_preset_builds_the_paper_model():
 
 @pytest.mark.parametrize("algo", ["maddpg", "iddpg", "matd3"])
 def test_every_entry_builds_and_trains(tmp_path, algo):
-    """rl-zoo3's ExperimentManager reads each entry, builds the model and takes a few gradient steps."""
+    """The experiment manager of ``sb3-maddpg train`` (rl-zoo3's, which reads ``lin_<start>_<end>`` too) reads
+    each entry, builds the model and takes a few gradient steps."""
     registration.register()
     entries = read_yaml(algo)
     for env_id in env_ids():
-        manager = ExperimentManager(
+        manager = experiment.ExperimentManager(
             argparse.Namespace(),
             algo,
             env_id,
@@ -130,7 +134,8 @@ def test_every_entry_builds_and_trains(tmp_path, algo):
         assert type(model) is registration.ZOO_ALGOS[algo], env_id
         assert saved["learning_rate"] == entries[env_id]["learning_rate"], env_id
         manager.learn(model)
-        assert model.num_timesteps == 40 and model._n_updates > 0, env_id
+        n_envs = entries[env_id].get("n_envs", 1)  # 40 steps, in whole vector steps
+        assert model.num_timesteps == -(-40 // n_envs) * n_envs and model._n_updates > 0, env_id
 
 
 @pytest.mark.parametrize("algo", ["maddpg", "iddpg"])
@@ -154,23 +159,29 @@ def test_preset_paper_reaches_the_model(tmp_path, algo, monkeypatch):
     assert config["env_kwargs"] == {"max_cycles": 25}
 
 
-def test_preset_batched_on_speaker_listener_builds_the_time_to_headline_run(tmp_path, monkeypatch):
-    """``benchmarks/time_to_headline.py``'s run: the id's entry with 32 batched worlds, one update per vector
-    step and the learning rate falling from 1e-3 to 1e-4 (docs/results/speaker_listener.rst)."""
+@pytest.mark.parametrize("preset", [None, "batched"])
+def test_speaker_listener_entry_and_the_batched_preset_build_batched_runs(tmp_path, monkeypatch, preset):
+    """The id's entry (``benchmarks/time_to_headline.py``'s run: 64 batched worlds, a team critic) and the
+    ``batched`` preset over it (32 worlds): one update per vector step, the learning rate falling from 1e-3
+    to 1e-4 (docs/results/speaker_listener.rst)."""
     built = {}
     real_setup = ExperimentManager.setup_experiment
 
     def setup_and_stop(self):
         built["model"], _ = real_setup(self)
+        built["n_timesteps"] = self.n_timesteps
         return None, None
 
     monkeypatch.setattr(ExperimentManager, "setup_experiment", setup_and_stop)
-    zoo("train", "--algo", "maddpg", "--env", SPEAKER, "-f", tmp_path, "--preset", "batched")
+    zoo("train", "--algo", "maddpg", "--env", SPEAKER, "-f", tmp_path, *(["--preset", preset] if preset else []))
     model = built["model"]
-    assert isinstance(model.get_env(), BatchedVecEnv) and model.n_envs == 32
+    n_envs, n_timesteps = (32, 480_000) if preset else (64, 832_000)
+    assert isinstance(model.get_env(), BatchedVecEnv) and model.n_envs == n_envs
+    assert built["n_timesteps"] == n_timesteps
     assert (model.train_freq.frequency, model.gradient_steps, model.batch_size, model.policy_delay) == (1, 1, 1024, 2)
     assert model.lr_schedule(1.0) == pytest.approx(1e-3) and model.lr_schedule(0.0) == pytest.approx(1e-4)
-    assert model.policy.simplex_actions and model.policy.n_critics == 2 and model.policy.net_arch == [128, 128]
+    assert model.policy.simplex_actions and model.policy.n_critics == 2 and model.policy.team_critic
+    assert model.policy.net_arch == {"pi": [128, 128], "qf": [256, 256]}
 
 
 # -- the command line ------------------------------------------------------------------------------------
@@ -442,7 +453,7 @@ def test_cli_evaluates_once_with_the_task_metrics_and_plots_them(tmp_path, monke
     monkeypatch.setattr(callbacks, "evaluate_policy", lambda *a, **k: calls.append(1) or real_evaluate(*a, **k))
     logs = tmp_path / "logs"
     zoo("train", "--env", SPEAKER, "-f", logs, "-n", 150, "--eval-freq", 75, "--eval-episodes", 2, "--seed", 0,
-        "-params", *TINY)  # fmt: skip
+        "-params", *TINY, "n_envs:1")  # fmt: skip
     assert len(calls) == 2  # rl-zoo3's EvalCallback is ours: one evaluation per --eval-freq, not two
     assert "target_touched=" in capsys.readouterr().out
     (run,) = (logs / "maddpg").glob(f"{SPEAKER_DASHED}_*")
@@ -516,7 +527,7 @@ def test_a_moved_rl_zoo3_internal_names_the_supported_versions(monkeypatch, modu
 
 
 def test_yaml_callback_entry_evaluates_by_env_id(tmp_path):
-    entry = dict(read_yaml("maddpg")[SPEAKER], n_timesteps=60, learning_starts=20, buffer_size=200)
+    entry = dict(read_yaml("maddpg")[SPEAKER], n_timesteps=60, learning_starts=20, buffer_size=200, n_envs=1)
     kwargs = {"eval_env": SPEAKER, "eval_freq": 30, "n_eval_episodes": 1, "log_path": str(tmp_path / "evals")}
     entry["callback"] = [{"sb3_maddpg.common.callbacks.MetricsEvalCallback": kwargs}]
     conf = tmp_path / "conf.yml"

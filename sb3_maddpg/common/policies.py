@@ -118,6 +118,10 @@ class CentralisedCritic(nn.Module):
     :param share_parameters: one network per critic index for all agents, fed a one-hot agent id
     :param branch_size: separate state and action branches of this width (the rover domain's critic,
         :class:`~sb3_maddpg.common.batched.BranchedCritic`); ``None``: one MLP
+    :param team: one critic (per critic index) for the whole team, ``Q(x, a_1, ..., a_N)`` of the
+        reward every agent shares, instead of N critics that would all learn that same function;
+        each actor still follows it with only its own action replaced. Its Q-values have one row
+        (:attr:`n_value_rows`) instead of N
     """
 
     #: Whether each critic sees every agent (else only its own).
@@ -134,23 +138,32 @@ class CentralisedCritic(nn.Module):
         state_dim: int | None = None,
         share_parameters: bool = False,
         branch_size: int | None = None,
+        team: bool = False,
     ) -> None:
         super().__init__()
-        self.n_agents, self.act_dim, self.n_critics = n_agents, act_dim, n_critics
-        self.share_parameters, self.state_dim = share_parameters, state_dim
-        id_dim = n_agents if share_parameters else 0
+        if team and (branch_size is not None or not self.centralised):
+            raise ValueError(
+                "team=True is one centralised MLP critic for the team: it takes neither branch_size nor "
+                f"{type(self).__name__}'s local inputs."
+            )
+        self.n_agents, self.act_dim, self.n_critics, self.team = n_agents, act_dim, n_critics, team
+        self.share_parameters, self.state_dim = share_parameters and not team, state_dim
+        #: The rows of Q-values and of their targets: one per agent, or the team's one.
+        self.n_value_rows = 1 if team else n_agents
+        id_dim = n_agents if self.share_parameters else 0
         context_dim, action_dim = self.input_dims(feature_dim) + id_dim, self.action_dim()
-        members = n_critics * (1 if share_parameters else n_agents)
+        members = n_critics * (1 if self.share_parameters else self.n_value_rows)
         if branch_size is None:
             self.qf: nn.Module = BatchedMLP(members, context_dim + action_dim, net_arch, 1, activation_fn)
         else:
             self.qf = BranchedCritic(members, context_dim, action_dim, branch_size, net_arch, activation_fn)
         #: A plain MLP per agent: its first layer can take the context and the actions apart (see forward).
-        self.split_first_layer = branch_size is None and not share_parameters
-        # Where each critic's own agent's action enters its first layer: critic member k * N + i, agent i.
+        self.split_first_layer = branch_size is None and not self.share_parameters
+        # Where agent i's action enters the first layer of critic k's member: k * N + i, or k for a team critic.
         own_rows = (context_dim + self.own_slots() + th.arange(act_dim)).repeat(n_critics, 1)
+        own_members = th.arange(n_critics).repeat_interleave(n_agents) if team else th.arange(members)
         self.register_buffer("own_action_rows", own_rows, persistent=False)
-        self.register_buffer("member_index", th.arange(members)[:, None], persistent=False)
+        self.register_buffer("member_index", own_members[:, None], persistent=False)
         self.register_buffer("agent_ids", th.eye(n_agents), persistent=False)
         load_layers_saved_unnested(self, "qf")
 
@@ -171,14 +184,15 @@ class CentralisedCritic(nn.Module):
 
         :param features: ``(B, N, F)``
         :param states: ``(B, state_dim)`` when the critic reads the state, else ignored
-        :return: ``(N, B, context_dim)``, the same rows for every agent (ids aside)
+        :return: ``(N, B, context_dim)``, the same rows for every agent (ids aside); a team critic's
+            ``(1, B, context_dim)``
         """
         context = states if self.state_dim is not None else features.flatten(1)
-        context = context.unsqueeze(0).expand(self.n_agents, -1, -1)
+        context = context.unsqueeze(0).expand(self.n_value_rows, -1, -1)
         return with_agent_ids(context, self.agent_ids) if self.share_parameters else context
 
     def joint_actions(self, actions: th.Tensor, own_actions: th.Tensor | None) -> th.Tensor:
-        """The action part of each critic's input, ``(N, B, N * A)``.
+        """The action part of each critic's input, ``(N, B, N * A)`` (a team critic's: ``(1, B, N * A)``).
 
         :param actions: ``(B, N, A)``, or ``(N, B, N, A)``: a joint action per critic
         :param own_actions: ``(N, B, A)``: agent ``i``'s slot of critic ``i`` takes ``own_actions[i]``
@@ -186,7 +200,7 @@ class CentralisedCritic(nn.Module):
         if actions.dim() == 4:
             return actions.flatten(2)
         if own_actions is None:
-            return actions.flatten(1).unsqueeze(0).expand(self.n_agents, -1, -1)
+            return actions.flatten(1).unsqueeze(0).expand(self.n_value_rows, -1, -1)
         own_slot = th.eye(self.n_agents, dtype=th.bool, device=actions.device).view(self.n_agents, 1, -1, 1)
         return th.where(own_slot, own_actions.transpose(0, 1).unsqueeze(0), actions.unsqueeze(0)).flatten(2)
 
@@ -200,7 +214,8 @@ class CentralisedCritic(nn.Module):
         :param own_actions: ``(N, B, A)``, the actor update's ``a_i = mu_i(o_i)``: when given, critic
             ``i`` sees it in agent ``i``'s slot instead, the result is differentiable in
             ``own_actions`` only, and no critic weight receives a gradient
-        :return: ``(n_critics, N, B)``
+        :return: ``(n_critics, N, B)``; a team critic's ``(n_critics, 1, B)`` without ``own_actions``
+            (with them, row ``i`` is the team critic at agent ``i``'s own action)
         """
         if own_actions is None:
             return self._q_values(context, self.joint_actions(actions, None))
@@ -224,8 +239,26 @@ class CentralisedCritic(nn.Module):
             return self._q_values_own_slot(context, actions, own_actions, 1)[0]
         return self(context, actions, own_actions=own_actions)[0]
 
+    def value_rows(self, per_agent: th.Tensor) -> th.Tensor:
+        """Each agent's rewards or dones ``(N, B)`` as the rows of the Q-values: themselves, or for a
+        team critic the team's one row, which every agent must share.
+
+        :raises ValueError: a team critic's agents with different rewards (or dones) in the batch
+        """
+        if not self.team:
+            return per_agent
+        differs = (per_agent != per_agent[:1]).any(dim=1)
+        if bool(differs.any()):
+            agent = int(differs.nonzero()[0, 0])
+            raise ValueError(
+                f"team_critic=True learns one return for the team, but agent {agent}'s rewards or terminations "
+                "differ from agent 0's in the replay buffer: the task does not give every agent the same "
+                "reward. Use team_critic=False (a critic per agent, the paper's MADDPG)."
+            )
+        return per_agent[:1]
+
     def _q_values(self, context: th.Tensor, critic_actions: th.Tensor) -> th.Tensor:
-        n_rows = (self.n_critics, self.n_agents, -1)
+        n_rows = (self.n_critics, self.n_value_rows, -1)
         if self.split_first_layer:
             first = self.qf[0]
             hidden = _first_layer(self._per_critic(context), self._per_critic(critic_actions), first.weight, first.bias)
@@ -244,17 +277,23 @@ class CentralisedCritic(nn.Module):
         The pre-activation at the buffer's joint action needs no gradient; the own slot's change,
         ``(mu_i(o_i) - a_i) W_i,own``, carries it. The backward pass then reads only the own slot's
         rows of the first layer instead of the whole centralised input, and skips every critic
-        weight gradient: the part of the update that grows with N.
+        weight gradient: the part of the update that grows with N. A team critic's pre-activation at
+        the buffer's action is one row per critic, which each agent's own change is added to.
         """
-        members = n_critics * self.n_agents  # critic k of agent i is member k * N + i: the first ones
+        members = n_critics * self.n_value_rows  # critic k of agent i is member k * N + i: the first ones
         first = self.qf[0]
         weight, bias = first.weight.detach()[:members], first.bias.detach()[:members]
         with th.no_grad():
             critic_actions = self._per_critic(self.joint_actions(actions, None), n_critics)
             hidden = _first_layer(self._per_critic(context, n_critics), critic_actions, weight, bias)
-        own_weight = weight[self.member_index[:members], self.own_action_rows[:members]]  # (members, A, H)
+        rows = n_critics * self.n_agents
+        own_weight = weight[self.member_index[:rows], self.own_action_rows[:rows]]  # (n_critics * N, A, H)
         own_change = self._per_critic(own_actions - actions.transpose(0, 1), n_critics)
-        hidden = hidden + th.bmm(own_change, own_weight)
+        change = th.bmm(own_change, own_weight)
+        if self.team:  # each critic's one row, moved by each agent's own change: (n_critics, N * B, H)
+            hidden = (hidden.unsqueeze(1) + change.view(n_critics, self.n_agents, *change.shape[1:])).flatten(1, 2)
+        else:
+            hidden = hidden + change
         return _rest_of_mlp(self.qf, hidden, detach=True, members=members).view(n_critics, self.n_agents, -1)
 
     def _per_critic(self, rows: th.Tensor, n_critics: int | None = None) -> th.Tensor:

@@ -249,9 +249,11 @@ class MADDPG(MultiAgentOffPolicyAlgorithm):
                     next_actions = policy.inferred_target.joint_actions(next_features, next_actions, **gumbel)
                 next_context = self.critic_target.context(next_features, data.next_states)
                 next_q = self.critic_target(next_context, next_actions).min(dim=0).values
-                target_q = data.agent_rewards.T + (1.0 - data.agent_dones.T) * self.gamma * next_q
-            q = self.critic(context, actions)  # (n_critics, N, B)
-            critic_loss = (q - target_q).pow(2).mean(dim=2)  # one loss per critic and agent
+                # a team critic (team_critic=True) has one row, the team's: the reward every agent shares
+                rewards, dones = (self.critic.value_rows(rows.T) for rows in (data.agent_rewards, data.agent_dones))
+                target_q = rewards + (1.0 - dones) * self.gamma * next_q
+            q = self.critic(context, actions)  # (n_critics, N, B), a team critic's (n_critics, 1, B)
+            critic_loss = (q - target_q).pow(2).mean(dim=2)  # one loss per critic and agent (or team)
             self._gradient_step(self.critic, critic_loss)
             critic_losses.append(critic_loss.detach())
             if self._n_updates % self.policy_delay != 0:
@@ -276,7 +278,7 @@ class MADDPG(MultiAgentOffPolicyAlgorithm):
                 inference_losses.append(inference_loss.detach())
                 inference_errors.append(policy.inferred.error(inferred.detach(), outputs.detach()))
         # Per agent: the mean over the updates and over the agent's critics.
-        critic_loss_means = th.stack(critic_losses).mean(dim=(0, 1))
+        critic_loss_means = th.stack(critic_losses).mean(dim=(0, 1)).expand(self.agent_spec.n_agents)
         self._record_losses(critic_loss_means, th.stack(actor_losses).mean(0) if actor_losses else None)
         if self.infer_policies and inference_errors:
             self._record_inference(th.stack(inference_losses).mean(0), th.stack(inference_errors).mean(0))

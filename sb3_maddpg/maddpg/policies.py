@@ -74,6 +74,12 @@ class MADDPGPolicy(BasePolicy):
         ``softmax(logits)`` (deterministic) or a Gumbel-softmax sample at the algorithm's
         temperature (exploration; also the critics' targets and the actor update), and mpe2's
         continuous actions execute the vector as a mix of forces; ``False``: ``tanh`` outputs
+    :param team_critic: for tasks whose agents all get one shared reward (speaker-listener): one
+        centralised critic (``n_critics`` of them) for the team instead of one per agent. Every
+        agent's ``Q_i`` is then the same function, so the N critics of the paper would all learn
+        it; one learns it at 1/N of the cost, and each actor still follows it with only its own
+        action replaced, as in MADDPG's update. The first update raises an error if the agents'
+        rewards differ
     :param optimizer_class: optimizer class for actors and critics
     :param optimizer_kwargs: extra optimizer arguments
     """
@@ -104,6 +110,7 @@ class MADDPGPolicy(BasePolicy):
         infer_policies: bool = False,
         n_critics: int = 1,
         simplex_actions: bool = False,
+        team_critic: bool = False,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
     ) -> None:
@@ -130,6 +137,7 @@ class MADDPGPolicy(BasePolicy):
         self.infer_policies = infer_policies
         self.n_critics = n_critics
         self.simplex_actions = simplex_actions
+        self.team_critic = team_critic
         #: The Gumbel-softmax temperature of stochastic simplex actions; the algorithm's predict sets it.
         self.temperature = 1.0
         self._check_options()
@@ -161,6 +169,20 @@ class MADDPGPolicy(BasePolicy):
             raise ValueError(f"n_critics must be a positive integer (2: clipped double-Q), got {self.n_critics!r}.")
         if self.simplex_actions:
             self._check_simplex_actions()
+        if self.team_critic and not (self.centralised_critic and self.critic_branch_size is None):
+            raise ValueError(
+                "team_critic=True is one centralised MLP critic for the team, but "
+                + (
+                    f"{type(self).__name__}'s critics see only their own agent. Use MADDPG."
+                    if not self.centralised_critic
+                    else "critic_branch_size is set (a branched critic per agent). Use critic_branch_size=None."
+                )
+            )
+        if self.team_critic and self.infer_policies:
+            raise ValueError(
+                "team_critic=True does not combine with infer_policies=True: each agent's critic target uses "
+                "its own models of the others, so the critics differ. Use team_critic=False."
+            )
         if self.infer_policies and not self.centralised_critic:
             raise ValueError(
                 "infer_policies=True replaces the other agents' policies in a centralised critic's target; "
@@ -258,6 +280,7 @@ class MADDPGPolicy(BasePolicy):
             state_dim=self.agent_spec.state_dim if self.uses_state else None,
             share_parameters=self.share_parameters,
             branch_size=self.critic_branch_size,
+            **({"team": True} if self.team_critic else {}),
         )
 
     def make_inferred(self, net_arch: list[int]) -> InferredPolicies:
@@ -279,6 +302,7 @@ class MADDPGPolicy(BasePolicy):
             infer_policies=self.infer_policies,
             n_critics=self.n_critics,
             simplex_actions=self.simplex_actions,
+            team_critic=self.team_critic,
             optimizer_class=self.optimizer_class,
             optimizer_kwargs=self.optimizer_kwargs,
         )

@@ -36,11 +36,12 @@ paper:
 
 # Many worlds, few updates (select with `sb3-maddpg train --preset batched ...`): 32 batched
 # worlds (the MPE ids step them in one batch: docs/envs/mpe.rst), one update per vector step (32
-# env steps an update, against 4 in the entries below), Adam's step falling linearly from 1e-3 to
+# env steps an update, against 4 in the single-env entries below), Adam's step falling linearly from 1e-3 to
 # 1e-4, 480,000 steps (15,000 updates). It goes over the id's own entry. On speaker-listener
-# (benchmarks/time_to_headline.py, docs/results/speaker_listener.rst, "Time to the headline")
-# MADDPG's four seeds trained in 8 minutes each on one core, touching the target at the end of
-# 45.5 % of held-out episodes (MADDPG's entry for the id: 77 % in about 32 CPU minutes).
+# (docs/results/speaker_listener.rst, "Time to the headline"), over the single-env entry that
+# MADDPG had for the id then (2 x 128, a critic per agent: 77 % in about 32 CPU minutes), four
+# seeds trained in 8 minutes each on one core, touching the target at the end of 45.5 % of
+# held-out episodes; MADDPG's entry for the id is now batched itself (64 worlds, a team critic).
 batched:
   n_timesteps: !!float 4.8e5
   n_envs: 32
@@ -66,20 +67,29 @@ sb3_maddpg/SimplePush-v0: &mpe
   actor_reg: !!float 1e-3
   policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.ReLU)"
 
-# Cooperative communication: the authors' relaxed moves (simplex_actions: the env receives the
+# Cooperative communication, on 64 batched worlds (docs/results/speaker_listener.rst, "Time to
+# the headline"): the authors' relaxed moves (simplex_actions: the env receives the
 # Gumbel-softmax probability vector; exploration is that sampling, so exploration_noise does not
 # apply), two of TD3's remedies for the critics' overestimate (twin critics with clipped
-# double-Q, delayed actor updates; target smoothing does not apply to simplex actions), 2 x 128
-# networks and the paper's batches of 1024: in 320,000 steps (12,800 episodes) the best
-# checkpoints of four seeds touched the target at the end of 82 % of held-out episodes on
-# average (78 to 86 %), the final models 77 % (67 to 83 %); with batches of 256, 76 % and 61 %
-# on three seeds; about 32 CPU minutes per seed (docs/results.rst, speaker-listener;
-# benchmarks/reproduce.py speaker_listener_simplex_td3_wide_batch1024).
+# double-Q, delayed actor updates; target smoothing does not apply to simplex actions), one team
+# critic (the reward is shared, so every agent's critic would learn the same function), 2 x 256
+# critics and 2 x 128 actors, the paper's batches of 1024, one update per vector step (64 env
+# steps an update), Adam's step falling from 1e-3 to 1e-4, 832,000 steps (13,000 updates);
+# benchmarks/time_to_headline.py: four seeds trained in 8 minutes of wall time each on two
+# threads and touched the target at the end of 66.7 % of held-out episodes (85, 69, 46, 67 %;
+# the paper's 80 % is not reached yet). The single-env configuration it replaces (n_envs 1, an update
+# every 4 steps, 2 x 128, a critic per agent, 320,000 steps, about 32 CPU minutes; its best
+# checkpoints of four seeds touched the target in 82 % of held-out episodes, the final models in
+# 77 %) is benchmarks/reproduce.py speaker_listener_simplex_td3_wide_batch1024.
 sb3_maddpg/SimpleSpeakerListener-v0:
   <<: *mpe
-  n_timesteps: !!float 3.2e5
+  n_timesteps: !!float 8.32e5
+  n_envs: 64
+  train_freq: 1
+  gradient_steps: 1
+  learning_rate: lin_1e-3_1e-4
   batch_size: 1024
-  policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU, n_critics=2, simplex_actions=True)"
+  policy_kwargs: "dict(net_arch=dict(pi=[128, 128], qf=[256, 256]), activation_fn=nn.ReLU, n_critics=2, simplex_actions=True, team_critic=True)"
   policy_delay: 2
   # info["is_success"] at episode end (the paper's success): in the monitor files for `plot_train -y success`.
   monitor_kwargs: "dict(info_keywords=('is_success',))"
