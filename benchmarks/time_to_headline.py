@@ -44,16 +44,8 @@ def train_command(
 ) -> list[str]:
     cli = pathlib.Path(sys.executable).with_name("sb3-maddpg")
     options = ["--seed", str(seed), "--num-threads", str(threads), "-f", str(log_folder), "--log-interval", "-1"]
-    command = [
-        str(cli),
-        "train",
-        "--algo",
-        "maddpg",
-        "--env",
-        ENV_ID,
-        *(["--preset", preset] if preset else []),
-        *options,
-    ]
+    preset_option = ["--preset", preset] if preset else []
+    command = [str(cli), "train", "--algo", "maddpg", "--env", ENV_ID, *preset_option, *options]
     return [*command, *(["-params", *params] if params else [])]
 
 

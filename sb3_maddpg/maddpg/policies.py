@@ -79,7 +79,8 @@ class MADDPGPolicy(BasePolicy):
         agent's ``Q_i`` is then the same function, so the N critics of the paper would all learn
         it; one learns it at 1/N of the cost, and each actor still follows it with only its own
         action replaced, as in MADDPG's update. The first update raises an error if the agents'
-        rewards differ
+        rewards differ. With ``share_parameters`` the actors are shared; the team critic needs no
+        agent id
     :param optimizer_class: optimizer class for actors and critics
     :param optimizer_kwargs: extra optimizer arguments
     """
@@ -169,14 +170,15 @@ class MADDPGPolicy(BasePolicy):
             raise ValueError(f"n_critics must be a positive integer (2: clipped double-Q), got {self.n_critics!r}.")
         if self.simplex_actions:
             self._check_simplex_actions()
-        if self.team_critic and not (self.centralised_critic and self.critic_branch_size is None):
+        if self.team_critic and not self.centralised_critic:
             raise ValueError(
-                "team_critic=True is one centralised MLP critic for the team, but "
-                + (
-                    f"{type(self).__name__}'s critics see only their own agent. Use MADDPG."
-                    if not self.centralised_critic
-                    else "critic_branch_size is set (a branched critic per agent). Use critic_branch_size=None."
-                )
+                f"team_critic=True is one centralised critic for the team, but {type(self).__name__}'s critics "
+                "see only their own agent. Use MADDPG."
+            )
+        if self.team_critic and self.critic_branch_size is not None:
+            raise ValueError(
+                "team_critic=True is one centralised MLP critic for the team, but critic_branch_size is set (a "
+                "branched critic per agent). Use critic_branch_size=None."
             )
         if self.team_critic and self.infer_policies:
             raise ValueError(
@@ -280,7 +282,7 @@ class MADDPGPolicy(BasePolicy):
             state_dim=self.agent_spec.state_dim if self.uses_state else None,
             share_parameters=self.share_parameters,
             branch_size=self.critic_branch_size,
-            **({"team": True} if self.team_critic else {}),
+            team=self.team_critic,
         )
 
     def make_inferred(self, net_arch: list[int]) -> InferredPolicies:
