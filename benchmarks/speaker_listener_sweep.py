@@ -5,7 +5,8 @@ Trains MADDPG (or IDDPG) in the fast preset (or ``--preset paper``) with the giv
 deterministic episodes (the same start states for every run) and prints one JSON line: the final
 distance (mean and the 10/25/50/75/90 % quantiles), the on-target, touch and nearest-landmark
 rates, the distance over the episodes where the target is the nearest landmark, the CPU
-seconds and the gradient steps so far. ``--n-envs`` trains on that many batched worlds; tuning
+seconds and the gradient steps so far. ``--n-envs`` trains on that many batched worlds, ``--norm-obs``
+under SB3's ``VecNormalize`` (observations only; the reports act with its statistics); tuning
 runs report on other episodes than the final evaluations (``--episode-seed 100000``).
 
     python benchmarks/speaker_listener_sweep.py fast 160000 '{}'
@@ -29,6 +30,7 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env import VecNormalize
 
 import sb3_maddpg  # noqa: F401
 from sb3_maddpg import IDDPG, MADDPG, make_vec_env
@@ -86,6 +88,7 @@ def main() -> None:
     parser.add_argument(
         "--episode-seed", type=int, default=10_000, help="reset seed of the first report episode (tuning: 100000)"
     )
+    parser.add_argument("--norm-obs", action="store_true", help="VecNormalize(norm_obs=True, norm_reward=False)")
     args = parser.parse_args()
     th.set_num_threads(1)
     overrides = dict(args.overrides)
@@ -93,7 +96,10 @@ def main() -> None:
     policy_kwargs = {**preset.get("policy_kwargs", {}), **overrides.pop("policy_kwargs", {})}
     hyperparams = {**preset, **overrides, "policy_kwargs": policy_kwargs}
     algo = IDDPG if args.iddpg else MADDPG
-    env = gym.make(ENV_ID) if args.n_envs == 1 else make_vec_env(ENV_ID, n_envs=args.n_envs, seed=args.seed)
+    if args.norm_obs:
+        env = VecNormalize(make_vec_env(ENV_ID, n_envs=args.n_envs, seed=args.seed), norm_reward=False)
+    else:
+        env = gym.make(ENV_ID) if args.n_envs == 1 else make_vec_env(ENV_ID, n_envs=args.n_envs, seed=args.seed)
     model = algo("MlpPolicy", env, seed=args.seed, **hyperparams)
     checkpoints = {args.timesteps * k // 4 for k in (1, 2, 3, 4)}
     reports = CheckpointReports(args.name, checkpoints, time.process_time(), args.episode_seed)

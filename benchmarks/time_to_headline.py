@@ -14,8 +14,11 @@ speaker_listener.rst).
 
     python benchmarks/time_to_headline.py --seeds 0 1 2 3 --parallel 1 --threads 2
 
-Files: ``--out/final.csv`` (one row per seed), ``--out/runs.json`` (the times; ``--evaluate-only``
-evaluates those runs again) and the training logs under ``--out/logs``.
+Before the runs it measures the machine (a float32 matrix product of the update's largest size, on
+one thread and on ``--threads``): machines of one kind differ by two times and more, so a wall time
+means little without it. Files: ``--out/final.csv`` (one row per seed), ``--out/runs.json`` (the
+times; ``--evaluate-only`` evaluates those runs again), ``--out/machine.json`` (that speed) and the
+training logs under ``--out/logs``.
 """
 
 from __future__ import annotations
@@ -25,11 +28,13 @@ import csv
 import json
 import os
 import pathlib
+import statistics
 import subprocess
 import sys
 import time
 
 import gymnasium as gym
+import torch as th
 
 import sb3_maddpg  # noqa: F401
 from sb3_maddpg import MADDPG
@@ -49,11 +54,30 @@ def train_command(
     return [*command, *(["-params", *params] if params else [])]
 
 
+def matmul_gflops(threads: int, blocks: int = 15) -> dict[str, float]:
+    """The machine's speed at the update's largest product, float32 1024 x 256 by 256 x 256, on ``threads``
+    torch threads: the median and range of ``blocks`` blocks of 100 products (machines of one kind differ
+    by 2x and more, and one machine swings within seconds)."""
+    previous = th.get_num_threads()
+    th.set_num_threads(threads)
+    a, b = th.randn(1024, 256), th.randn(256, 256)
+    rates = []
+    for _ in range(blocks):
+        start = time.perf_counter()
+        for _ in range(100):
+            a @ b
+        rates.append(2 * 1024 * 256 * 256 * 100 / (time.perf_counter() - start) / 1e9)
+    th.set_num_threads(previous)
+    return {"median": round(statistics.median(rates), 1), "min": round(min(rates), 1), "max": round(max(rates), 1)}
+
+
 def run_seeds(
     seeds: list[int], threads: int, parallel: int, out: pathlib.Path, params: list[str], preset: str | None
 ) -> dict[int, dict]:
     """Each seed's command, ``parallel`` at a time: its wall seconds and its own CPU seconds (``wait4``)."""
     pending, running, runs = list(seeds), {}, {}
+    machine = {f"matmul_gflops_{n}_threads": matmul_gflops(n) for n in sorted({1, threads})}
+    print(f"machine: {machine}", flush=True)
     while pending or running:
         while pending and len(running) < parallel:
             seed = pending.pop(0)
@@ -70,6 +94,7 @@ def run_seeds(
         runs[seed] = {"wall_s": round(wall, 1), "cpu_s": round(cpu, 1)}
         print(f"seed {seed}: {runs[seed]}", flush=True)
         (out / "runs.json").write_text(json.dumps(runs))
+    (out / "machine.json").write_text(json.dumps(machine))
     return runs
 
 
