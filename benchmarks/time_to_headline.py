@@ -76,8 +76,6 @@ def run_seeds(
 ) -> dict[int, dict]:
     """Each seed's command, ``parallel`` at a time: its wall seconds and its own CPU seconds (``wait4``)."""
     pending, running, runs = list(seeds), {}, {}
-    machine = {f"matmul_gflops_{n}_threads": matmul_gflops(n) for n in sorted({1, threads})}
-    print(f"machine: {machine}", flush=True)
     while pending or running:
         while pending and len(running) < parallel:
             seed = pending.pop(0)
@@ -94,7 +92,6 @@ def run_seeds(
         runs[seed] = {"wall_s": round(wall, 1), "cpu_s": round(cpu, 1)}
         print(f"seed {seed}: {runs[seed]}", flush=True)
         (out / "runs.json").write_text(json.dumps(runs))
-    (out / "machine.json").write_text(json.dumps(machine))
     return runs
 
 
@@ -129,6 +126,9 @@ def main() -> None:
     if args.evaluate_only:
         runs = {int(seed): run for seed, run in json.loads((args.out / "runs.json").read_text()).items()}
     else:
+        machine = {f"matmul_gflops_{n}_threads": matmul_gflops(n) for n in sorted({1, args.threads})}
+        print(f"machine: {machine}", flush=True)
+        (args.out / "machine.json").write_text(json.dumps(machine))
         runs = run_seeds(args.seeds, args.threads, args.parallel, args.out, args.params, args.preset)
     rows = [{"seed": s, **runs[s], **evaluate(s, args.out, args.episodes, args.episode_seed)} for s in args.seeds]
     with open(args.out / "final.csv", "w", newline="") as file:
