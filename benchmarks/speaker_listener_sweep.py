@@ -96,10 +96,10 @@ def main() -> None:
     policy_kwargs = {**preset.get("policy_kwargs", {}), **overrides.pop("policy_kwargs", {})}
     hyperparams = {**preset, **overrides, "policy_kwargs": policy_kwargs}
     algo = IDDPG if args.iddpg else MADDPG
+    vectorised = args.n_envs > 1 or args.norm_obs  # VecNormalize wraps a VecEnv
+    env = make_vec_env(ENV_ID, n_envs=args.n_envs, seed=args.seed) if vectorised else gym.make(ENV_ID)
     if args.norm_obs:
-        env = VecNormalize(make_vec_env(ENV_ID, n_envs=args.n_envs, seed=args.seed), norm_reward=False)
-    else:
-        env = gym.make(ENV_ID) if args.n_envs == 1 else make_vec_env(ENV_ID, n_envs=args.n_envs, seed=args.seed)
+        env = VecNormalize(env, norm_reward=False)
     model = algo("MlpPolicy", env, seed=args.seed, **hyperparams)
     checkpoints = {args.timesteps * k // 4 for k in (1, 2, 3, 4)}
     reports = CheckpointReports(args.name, checkpoints, time.process_time(), args.episode_seed)
