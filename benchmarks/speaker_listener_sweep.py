@@ -75,6 +75,22 @@ class CheckpointReports(BaseCallback):
         return True
 
 
+def build_model(
+    overrides: dict, n_envs: int, seed: int, norm_obs: bool, preset: str = "fast", iddpg: bool = False
+) -> MADDPG | IDDPG:
+    """The model of one sweep run: the preset (``"fast"`` or ``"paper"``) with ``overrides`` over it
+    (``policy_kwargs`` merged), on ``n_envs`` batched worlds, under ``VecNormalize`` with ``norm_obs``."""
+    overrides = dict(overrides)
+    settings = PAPER_HYPERPARAMS if preset == "paper" else FAST_HYPERPARAMS
+    policy_kwargs = {**settings.get("policy_kwargs", {}), **overrides.pop("policy_kwargs", {})}
+    hyperparams = {**settings, **overrides, "policy_kwargs": policy_kwargs}
+    vectorised = n_envs > 1 or norm_obs  # VecNormalize wraps a VecEnv
+    env = make_vec_env(ENV_ID, n_envs=n_envs, seed=seed) if vectorised else gym.make(ENV_ID)
+    if norm_obs:
+        env = VecNormalize(env, norm_reward=False)
+    return (IDDPG if iddpg else MADDPG)("MlpPolicy", env, seed=seed, **hyperparams)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("name", help="a label for the printed lines (and the saved model's file name)")
@@ -91,16 +107,7 @@ def main() -> None:
     parser.add_argument("--norm-obs", action="store_true", help="VecNormalize(norm_obs=True, norm_reward=False)")
     args = parser.parse_args()
     th.set_num_threads(1)
-    overrides = dict(args.overrides)
-    preset = PAPER_HYPERPARAMS if args.preset == "paper" else FAST_HYPERPARAMS
-    policy_kwargs = {**preset.get("policy_kwargs", {}), **overrides.pop("policy_kwargs", {})}
-    hyperparams = {**preset, **overrides, "policy_kwargs": policy_kwargs}
-    algo = IDDPG if args.iddpg else MADDPG
-    vectorised = args.n_envs > 1 or args.norm_obs  # VecNormalize wraps a VecEnv
-    env = make_vec_env(ENV_ID, n_envs=args.n_envs, seed=args.seed) if vectorised else gym.make(ENV_ID)
-    if args.norm_obs:
-        env = VecNormalize(env, norm_reward=False)
-    model = algo("MlpPolicy", env, seed=args.seed, **hyperparams)
+    model = build_model(args.overrides, args.n_envs, args.seed, args.norm_obs, args.preset, args.iddpg)
     checkpoints = {args.timesteps * k // 4 for k in (1, 2, 3, 4)}
     reports = CheckpointReports(args.name, checkpoints, time.process_time(), args.episode_seed)
     model.learn(args.timesteps, callback=reports)

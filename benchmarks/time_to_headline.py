@@ -8,7 +8,8 @@ seed, ``--parallel`` at a time with ``--threads`` torch threads each, and measur
 wall time (the whole command: start-up, training, saving) and CPU time (its process's user and
 system time). Then it evaluates each final model (``logs/.../<env>.zip``, not a selected
 checkpoint) on held-out episodes (reset seeds 10,000 on, which no training run or tuning run
-saw) and prints one row per seed and the mean: steps, updates, wall and CPU seconds, and the
+saw; under the entry's ``VecNormalize``, with the run's final statistics, read from its
+``vecnormalize.json``) and prints one row per seed and the mean: steps, updates, wall and CPU seconds, and the
 touch rate (the listener's disc touching the target's at the last step: docs/results/
 speaker_listener.rst).
 
@@ -35,10 +36,12 @@ import time
 
 import gymnasium as gym
 import torch as th
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 import sb3_maddpg  # noqa: F401
 from sb3_maddpg import MADDPG
 from sb3_maddpg.common.evaluation import evaluate_agents
+from sb3_maddpg.common.normalization import read_vec_normalize
 
 ENV_ID = "sb3_maddpg/SimpleSpeakerListener-v0"
 METRICS = ["target_touched", "target_reached", "target_nearest", "target_distance", "return"]
@@ -99,7 +102,11 @@ def evaluate(seed: int, out: pathlib.Path, episodes: int, first_episode_seed: in
     name = ENV_ID.replace("/", "-")  # rl-zoo3's folder and file name of the final model
     path = out / "logs" / f"seed{seed}" / "maddpg" / f"{name}_1" / f"{name}.zip"
     model = MADDPG.load(path, device="cpu")
-    result = evaluate_agents(model, gym.make(ENV_ID), episodes, seed=first_episode_seed)
+    # An entry under rl-zoo3's `normalize`: act on observations normalised with the run's final statistics.
+    statistics = path.parent / name / "vecnormalize.json"
+    env = gym.make(ENV_ID)
+    vec_normalize = read_vec_normalize(statistics, DummyVecEnv([lambda: env])) if statistics.exists() else None
+    result = evaluate_agents(model, env, episodes, seed=first_episode_seed, vec_normalize=vec_normalize)
     summary = result.summary()
     return {"steps": model.num_timesteps, "updates": model._n_updates, **{m: summary[m] for m in METRICS}}
 

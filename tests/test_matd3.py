@@ -59,7 +59,7 @@ def test_yaml_mirrors_maddpgs_with_matd3s_defaults_left_out():
     assert set(matd3) == set(maddpg)
     listener = maddpg["sb3_maddpg/SimpleSpeakerListener-v0"]
     assert listener.pop("policy_delay") == MATD3_DEFAULTS["policy_delay"]
-    listener["policy_kwargs"] = listener["policy_kwargs"].replace(", n_critics=2", "")
+    assert "n_critics" not in listener["policy_kwargs"]  # MADDPG's entry: one critic; MATD3's: its twins
     assert matd3 == maddpg
 
 

@@ -76,14 +76,14 @@ def test_paper_entry_equals_the_python_preset(algo):
 
 
 def test_speaker_listener_entry_is_the_time_to_headline_run_on_batched_worlds():
-    """``benchmarks/time_to_headline.py``'s run (docs/results/speaker_listener.rst): the relaxed moves, twin
-    critics and delay, one team critic, 2 x 256 critics and 2 x 128 actors, 64 worlds, 13,000 updates."""
+    """``benchmarks/time_to_headline.py``'s run (docs/results/speaker_listener.rst): the relaxed moves, delayed
+    actors, one team critic (no twin), 2 x 256 critics and 2 x 128 actors, 64 worlds, 13,000 updates, a
+    discount of 0.8, normalised observations."""
     entry = read_yaml("maddpg")["sb3_maddpg/SimpleSpeakerListener-v0"]
     policy_kwargs = eval(entry.pop("policy_kwargs"), {"nn": nn})
     assert policy_kwargs == {
         "net_arch": {"pi": [128, 128], "qf": [256, 256]},
         "activation_fn": nn.ReLU,
-        "n_critics": presets.TD3_OPTIONS["policy_kwargs"]["n_critics"],
         "simplex_actions": True,
         "team_critic": True,
     }
@@ -93,6 +93,8 @@ def test_speaker_listener_entry_is_the_time_to_headline_run_on_batched_worlds():
     assert (entry["n_envs"], entry["train_freq"], entry["gradient_steps"]) == (64, 1, 1)
     assert entry["learning_rate"] == "lin_1e-3_1e-4"
     assert entry["n_timesteps"] == 64 * 13_000
+    assert entry["gamma"] == 0.8
+    assert eval(entry["normalize"]) == {"norm_obs": True, "norm_reward": False}
 
 
 def test_zoo_reads_a_learning_rate_from_start_to_end(tmp_path):
@@ -176,11 +178,14 @@ def test_speaker_listener_entry_and_the_batched_preset_build_batched_runs(tmp_pa
     zoo("train", "--algo", "maddpg", "--env", SPEAKER, "-f", tmp_path, *(["--preset", preset] if preset else []))
     model = built["model"]
     n_envs, n_timesteps = (32, 480_000) if preset else (64, 832_000)
-    assert isinstance(model.get_env(), BatchedVecEnv) and model.n_envs == n_envs
+    normalized = model.get_vec_normalize_env()
+    assert normalized.norm_obs and not normalized.norm_reward
+    assert isinstance(normalized.venv, BatchedVecEnv) and model.n_envs == n_envs
     assert built["n_timesteps"] == n_timesteps
     assert (model.train_freq.frequency, model.gradient_steps, model.batch_size, model.policy_delay) == (1, 1, 1024, 2)
     assert model.lr_schedule(1.0) == pytest.approx(1e-3) and model.lr_schedule(0.0) == pytest.approx(1e-4)
-    assert model.policy.simplex_actions and model.policy.n_critics == 2 and model.policy.team_critic
+    assert model.policy.simplex_actions and model.policy.n_critics == 1 and model.policy.team_critic
+    assert model.gamma == 0.8
     assert model.policy.net_arch == {"pi": [128, 128], "qf": [256, 256]}
 
 

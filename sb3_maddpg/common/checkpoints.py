@@ -41,9 +41,7 @@ import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from stable_baselines3.common.noise import ActionNoise
-from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.type_aliases import MaybeCallback
-from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_maddpg.common.batch_state import batched_env_state, restore_batched_env
 from sb3_maddpg.common.episodes import (
@@ -55,6 +53,7 @@ from sb3_maddpg.common.episodes import (
     show_last_obs,
     start_new_episodes,
 )
+from sb3_maddpg.common.normalization import set_vec_normalize_statistics, vec_normalize_statistics
 from sb3_maddpg.common.persistence import remove_stale_temporaries, save_model, with_suffix
 from sb3_maddpg.common.safe_serialization import MANIFEST_MEMBER, from_plain, to_plain
 from sb3_maddpg.common.vec_env import BatchedVecEnv
@@ -67,20 +66,6 @@ _STEPS = re.compile(r"_(\d+)_steps\.zip$")
 
 
 # -- the resume state ---------------------------------------------------------------------------------
-def _vec_normalize_state(env: VecNormalize) -> dict[str, Any]:
-    state = {"ret_rms": to_plain(vars(env.ret_rms)), "returns": to_plain(env.returns)}
-    if isinstance(env.obs_rms, RunningMeanStd):
-        state["obs_rms"] = to_plain(vars(env.obs_rms))
-    return state
-
-
-def _set_vec_normalize_state(env: VecNormalize, state: dict[str, Any]) -> None:
-    vars(env.ret_rms).update(from_plain(state["ret_rms"]))
-    env.returns = from_plain(state["returns"])
-    if "obs_rms" in state:
-        vars(env.obs_rms).update(from_plain(state["obs_rms"]))
-
-
 def resume_state(model: BaseAlgorithm) -> dict[str, Any]:
     """What a checkpoint holds besides the model file: RNG states, env records (or a batched env's
     state), VecNormalize's statistics."""
@@ -103,7 +88,7 @@ def resume_state(model: BaseAlgorithm) -> dict[str, Any]:
         state["batched_env"] = batched_env_state(venv)
     vec_normalize = model.get_vec_normalize_env()
     if vec_normalize is not None:
-        state["vec_normalize"] = _vec_normalize_state(vec_normalize)
+        state["vec_normalize"] = vec_normalize_statistics(vec_normalize)
     return state
 
 
@@ -252,7 +237,7 @@ def resume(
         model._rollout_sub_policies = from_plain(state["rollout_sub_policies"])
     vec_normalize = model.get_vec_normalize_env()
     if vec_normalize is not None and "vec_normalize" in state:
-        _set_vec_normalize_state(vec_normalize, state["vec_normalize"])
+        set_vec_normalize_statistics(vec_normalize, state["vec_normalize"], source=str(path))
     _replay_envs(model, state)
     _restore_random_states(model, state)  # last: loading and replaying may draw from the global generators
     if model.action_noise is not None:  # SB3's learn() resets it: learn_to puts the saved state back

@@ -23,6 +23,9 @@ works. The adjustments, all overridable by passing the option yourself:
   whose entries have no plain form (a custom callable, or files saved before sb3-maddpg wrote
   plain forms) be unpickled, which runs code from the file: only for files you trust (the same
   as ``SB3_MADDPG_ALLOW_PICKLE=1``; see :mod:`sb3_maddpg.common.safe_serialization`);
+- ``train``, ``enjoy``, ``record_video``: a run's ``VecNormalize`` statistics are read from the
+  ``vecnormalize.json`` that ``train`` writes beside rl-zoo3's ``vecnormalize.pkl``; a pickle
+  with no such file is read only with ``--allow-pickle`` (:mod:`sb3_maddpg.common.normalization`);
 - ``train``: ``--conf-file`` = the packaged ``hyperparams/<algo>.yml`` and ``--gym-packages
   sb3_maddpg``; the extra option ``--preset NAME`` merges the YAML's ``NAME`` entry (``paper``:
   the MADDPG paper's settings) into ``-params`` (your own ``-params`` win); with a database
@@ -55,6 +58,8 @@ import runpy
 import sys
 import time
 from collections.abc import Callable, Sequence
+from contextlib import nullcontext
+from unittest import mock
 
 import yaml
 
@@ -355,33 +360,30 @@ def main(argv: Sequence[str] | None = None) -> None:
         if command in ("plot_train", "all_plots"):
             args = _map_option_values(args, ("-e", "--env"), dashed_env_name)
 
+    from sb3_maddpg.common.normalization import plain_vec_normalize_loads
     from sb3_maddpg.common.safe_serialization import ALLOW_PICKLE_ENV_VAR
 
-    saved_argv, saved_opt_in = sys.argv, os.environ.get(ALLOW_PICKLE_ENV_VAR)
-    sys.argv = [f"sb3-maddpg {command}", *args]
-    if allow_pickle:  # rl-zoo3 calls load() itself: the opt-in goes through the environment
-        os.environ[ALLOW_PICKLE_ENV_VAR] = "1"
+    # rl-zoo3 calls load() itself: the opt-in goes through the environment.
+    opt_in = mock.patch.dict(os.environ, {ALLOW_PICKLE_ENV_VAR: "1"}) if allow_pickle else nullcontext()
+    loads = plain_vec_normalize_loads() if command in ("train", "enjoy", "record_video") else nullcontext()
+    saved_argv, sys.argv = sys.argv, [f"sb3-maddpg {command}", *args]
     try:
-        if command == "train":
-            _train(checkpoint)
-        elif command == "enjoy":
-            from rl_zoo3.enjoy import enjoy
+        with opt_in, loads:
+            if command == "train":
+                _train(checkpoint)
+            elif command == "enjoy":
+                from rl_zoo3.enjoy import enjoy
 
-            enjoy()
-        elif command == "record_video":
-            # rl_zoo3.record_video has no function: it runs as a script.
-            runpy.run_module("rl_zoo3.record_video", run_name="__main__", alter_sys=False)
-        else:
-            from rl_zoo3 import plots
+                enjoy()
+            elif command == "record_video":
+                # rl_zoo3.record_video has no function: it runs as a script.
+                runpy.run_module("rl_zoo3.record_video", run_name="__main__", alter_sys=False)
+            else:
+                from rl_zoo3 import plots
 
-            _run_plot(getattr(plots, command), save_figure)  # type: ignore[arg-type]
+                _run_plot(getattr(plots, command), save_figure)  # type: ignore[arg-type]
     finally:
         sys.argv = saved_argv
-        if allow_pickle:
-            if saved_opt_in is None:
-                os.environ.pop(ALLOW_PICKLE_ENV_VAR, None)
-            else:
-                os.environ[ALLOW_PICKLE_ENV_VAR] = saved_opt_in
 
 
 def _train(checkpoint: pathlib.Path | None) -> None:

@@ -10,7 +10,10 @@
   ``replay_buffer.pkl`` when it was saved at the same step), never another, and goes on counting
   steps from the model's, so ``learning_starts`` is not repeated (``-n`` more steps, as rl-zoo3);
 - ``learning_rate: lin_<start>_<end>`` (linear from start to end) works for this package's
-  algorithms, besides rl-zoo3's ``lin_<start>`` (down to 0).
+  algorithms, besides rl-zoo3's ``lin_<start>`` (down to 0);
+- ``normalize``: the ``VecNormalize`` statistics are saved as plain data too (``vecnormalize.json``
+  beside rl-zoo3's ``vecnormalize.pkl``, :mod:`~sb3_maddpg.common.normalization`), which
+  ``sb3-maddpg enjoy``, ``record_video`` and ``train -i`` read without unpickling.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_maddpg.common.checkpoints import ResumableCheckpointCallback, learn_to, resume
+from sb3_maddpg.common.normalization import plain_path, write_vec_normalize
 from sb3_maddpg.zoo.registration import ZOO_ALGOS
 
 
@@ -70,6 +74,12 @@ class ExperimentManager(exp_manager.ExperimentManager):
             else cb
             for cb in self.callbacks
         ]
+
+    def save_trained_model(self, model: BaseAlgorithm) -> None:
+        super().save_trained_model(model)
+        vec_normalize = model.get_vec_normalize_env()
+        if self.normalize and vec_normalize is not None:
+            write_vec_normalize(vec_normalize, plain_path(pathlib.Path(self.params_path) / "vecnormalize.pkl"))
 
     def _load_pretrained_agent(self, hyperparams: dict[str, Any], env: VecEnv) -> BaseAlgorithm:
         algorithm = ALGOS[self.algo]

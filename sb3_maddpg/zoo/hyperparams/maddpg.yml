@@ -70,26 +70,30 @@ sb3_maddpg/SimplePush-v0: &mpe
 # Cooperative communication, on 64 batched worlds (docs/results/speaker_listener.rst, "Time to
 # the headline"): the authors' relaxed moves (simplex_actions: the env receives the
 # Gumbel-softmax probability vector; exploration is that sampling, so exploration_noise does not
-# apply), two of TD3's remedies for the critics' overestimate (twin critics with clipped
-# double-Q, delayed actor updates; target smoothing does not apply to simplex actions), one team
-# critic (the reward is shared, so every agent's critic would learn the same function), 2 x 256
-# critics and 2 x 128 actors, the paper's batches of 1024, one update per vector step (64 env
-# steps an update), Adam's step falling from 1e-3 to 1e-4, 832,000 steps (13,000 updates);
-# benchmarks/time_to_headline.py: four seeds trained in 8 minutes of wall time each on two
-# threads and touched the target at the end of 66.7 % of held-out episodes (85, 69, 46, 67 %;
-# the paper's 80 % is not reached yet). The single-env configuration it replaces (n_envs 1, an update
-# every 4 steps, 2 x 128, a critic per agent, 320,000 steps, about 32 CPU minutes; its best
-# checkpoints of four seeds touched the target in 82 % of held-out episodes, the final models in
-# 77 %) is benchmarks/reproduce.py speaker_listener_simplex_td3_wide_batch1024.
+# apply), one team critic (the reward is shared, so every agent's critic would learn the same
+# function) with delayed actor updates, a discount of 0.8 (25-step episodes: a short horizon made
+# the listener's endgame precise, and twin critics were no longer needed), observations
+# normalised by VecNormalize, 2 x 256 critics and 2 x 128 actors, the paper's batches of 1024,
+# one update per vector step (64 env steps an update), Adam's step falling from 1e-3 to 1e-4,
+# 832,000 steps (13,000 updates); benchmarks/time_to_headline.py: four seeds trained in 4.4
+# minutes of wall time each on two threads and touched the target at the end of 94.4 % of
+# held-out episodes (95.5, 96, 89, 97 %; the paper's 80 %). The single-env configuration before
+# the batched entries (n_envs 1, an update every 4 steps, 2 x 128, a critic per agent, 320,000
+# steps, about 32 CPU minutes; its best checkpoints of four seeds touched the target in 82 % of
+# held-out episodes, the final models in 77 %) is benchmarks/reproduce.py
+# speaker_listener_simplex_td3_wide_batch1024.
 sb3_maddpg/SimpleSpeakerListener-v0:
   <<: *mpe
   n_timesteps: !!float 8.32e5
+  gamma: 0.8
+  # Observations only (the rewards stay the env's); the statistics are saved with the model.
+  normalize: "dict(norm_obs=True, norm_reward=False)"
   n_envs: 64
   train_freq: 1
   gradient_steps: 1
   learning_rate: lin_1e-3_1e-4
   batch_size: 1024
-  policy_kwargs: "dict(net_arch=dict(pi=[128, 128], qf=[256, 256]), activation_fn=nn.ReLU, n_critics=2, simplex_actions=True, team_critic=True)"
+  policy_kwargs: "dict(net_arch=dict(pi=[128, 128], qf=[256, 256]), activation_fn=nn.ReLU, simplex_actions=True, team_critic=True)"
   policy_delay: 2
   # info["is_success"] at episode end (the paper's success): in the monitor files for `plot_train -y success`.
   monitor_kwargs: "dict(info_keywords=('is_success',))"

@@ -64,13 +64,17 @@ sb3_maddpg/SimplePush-v0: &mpe
   actor_reg: !!float 1e-3
   policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.ReLU)"
 
-# Cooperative communication: MADDPG's entry (its comment in maddpg.yml), whose twin critics and
-# delay are MATD3's defaults: 64 batched worlds, one update per vector step, the relaxed moves, one
-# team critic, 2 x 256 critics and 2 x 128 actors, batches of 1024, Adam's step falling from 1e-3
-# to 1e-4, 832,000 steps (docs/results/speaker_listener.rst, "Time to the headline").
+# Cooperative communication: MADDPG's entry (its comment in maddpg.yml) with MATD3's twin critics
+# (MADDPG's entry has one critic): 64 batched worlds, one update per vector step, the relaxed
+# moves, one team critic, a discount of 0.8, observations normalised by VecNormalize, 2 x 256
+# critics and 2 x 128 actors, batches of 1024, Adam's step falling from 1e-3 to 1e-4, 832,000
+# steps (docs/results/speaker_listener.rst, "Time to the headline").
 sb3_maddpg/SimpleSpeakerListener-v0:
   <<: *mpe
   n_timesteps: !!float 8.32e5
+  gamma: 0.8
+  # Observations only (the rewards stay the env's); the statistics are saved with the model.
+  normalize: "dict(norm_obs=True, norm_reward=False)"
   n_envs: 64
   train_freq: 1
   gradient_steps: 1
