@@ -75,15 +75,18 @@ class CheckpointReports(BaseCallback):
         return True
 
 
+def merge_settings(base: dict, overrides: dict) -> dict:
+    """``overrides`` over ``base``, with their ``policy_kwargs`` merged too."""
+    policy_kwargs = {**base.get("policy_kwargs", {}), **overrides.get("policy_kwargs", {})}
+    return {**base, **overrides, "policy_kwargs": policy_kwargs}
+
+
 def build_model(
     overrides: dict, n_envs: int, seed: int, norm_obs: bool, preset: str = "fast", iddpg: bool = False
 ) -> MADDPG | IDDPG:
     """The model of one sweep run: the preset (``"fast"`` or ``"paper"``) with ``overrides`` over it
     (``policy_kwargs`` merged), on ``n_envs`` batched worlds, under ``VecNormalize`` with ``norm_obs``."""
-    overrides = dict(overrides)
-    settings = PAPER_HYPERPARAMS if preset == "paper" else FAST_HYPERPARAMS
-    policy_kwargs = {**settings.get("policy_kwargs", {}), **overrides.pop("policy_kwargs", {})}
-    hyperparams = {**settings, **overrides, "policy_kwargs": policy_kwargs}
+    hyperparams = merge_settings(PAPER_HYPERPARAMS if preset == "paper" else FAST_HYPERPARAMS, overrides)
     vectorised = n_envs > 1 or norm_obs  # VecNormalize wraps a VecEnv
     env = make_vec_env(ENV_ID, n_envs=n_envs, seed=seed) if vectorised else gym.make(ENV_ID)
     if norm_obs:

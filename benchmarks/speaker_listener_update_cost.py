@@ -10,9 +10,9 @@ to the first one's in the same round (median and range), so that the machine's d
     python benchmarks/speaker_listener_update_cost.py --threads 2 --n-envs 64 --norm-obs \\
         twins='{"policy_kwargs": {"n_critics": 2}}' one_critic='{"policy_kwargs": {"n_critics": 1}}'
 
-The entry's settings (batches of 1024, one update per vector step, delay 2, a discount of 0.8,
-2 x 128 actors and 2 x 256 critics, simplex actions, the team critic) are the base of every
-configuration; ``--base`` replaces them.
+MADDPG's YAML entry for the id (``maddpg.yml``: batches of 1024, one update per vector step, delay
+2, a discount of 0.8, 2 x 128 actors and 2 x 256 critics, simplex actions, the team critic, one
+critic) is the base of every configuration; ``--base`` replaces it.
 """
 
 from __future__ import annotations
@@ -23,22 +23,20 @@ import statistics
 import time
 
 import torch as th
-from speaker_listener_sweep import build_model  # the sibling script: benchmarks/ is on sys.path when run
+import yaml
+from speaker_listener_sweep import ENV_ID, build_model, merge_settings  # the sibling script: benchmarks/ is on sys.path
 
-ENTRY = {
-    "batch_size": 1024,
-    "train_freq": 1,
-    "gradient_steps": 1,
-    "policy_delay": 2,
-    "learning_rate": 1e-3,
-    "gamma": 0.8,
-    "policy_kwargs": {"net_arch": {"pi": [128, 128], "qf": [256, 256]}, "simplex_actions": True, "team_critic": True},
-}
+from sb3_maddpg.zoo.registration import hyperparams_file, yaml_namespace
+
+#: The entry's keys that are not the algorithm's constructor arguments (rl-zoo3 reads them itself).
+ZOO_ONLY_KEYS = ("policy", "n_timesteps", "n_envs", "normalize", "monitor_kwargs")
 
 
-def merged(base: dict, overrides: dict) -> dict:
-    policy_kwargs = {**base.get("policy_kwargs", {}), **overrides.get("policy_kwargs", {})}
-    return {**base, **overrides, "policy_kwargs": policy_kwargs}
+def entry_settings() -> dict:
+    """MADDPG's YAML entry for the id, as constructor arguments."""
+    entry = yaml.safe_load(hyperparams_file("maddpg").read_text())[ENV_ID]
+    entry["policy_kwargs"] = eval(entry["policy_kwargs"], {"nn": th.nn, **yaml_namespace()})
+    return {key: value for key, value in entry.items() if key not in ZOO_ONLY_KEYS}
 
 
 def spread(values: list[float], digits: int = 2) -> str:
@@ -48,7 +46,7 @@ def spread(values: list[float], digits: int = 2) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("configs", nargs="+", help="NAME=JSON overrides over the base; the first is the reference")
-    parser.add_argument("--base", type=json.loads, default=ENTRY, help="JSON settings under every configuration")
+    parser.add_argument("--base", type=json.loads, help="JSON settings under every configuration (default: the entry)")
     parser.add_argument("--n-envs", type=int, default=64)
     parser.add_argument("--norm-obs", action="store_true")
     parser.add_argument("--threads", type=int, default=1)
@@ -58,9 +56,10 @@ def main() -> None:
     args = parser.parse_args()
     th.set_num_threads(args.threads)
     configs = dict(config.split("=", 1) for config in args.configs)
+    base = entry_settings() if args.base is None else args.base
     models = {}
     for name, overrides in configs.items():
-        model = build_model(merged(args.base, json.loads(overrides)), args.n_envs, seed=0, norm_obs=args.norm_obs)
+        model = build_model(merge_settings(base, json.loads(overrides)), args.n_envs, seed=0, norm_obs=args.norm_obs)
         model.learn(model.learning_starts + args.n_envs * args.warmup)
         models[name] = model
     times: dict[str, list[float]] = {name: [] for name in models}

@@ -103,9 +103,11 @@ def evaluate(seed: int, out: pathlib.Path, episodes: int, first_episode_seed: in
     path = out / "logs" / f"seed{seed}" / "maddpg" / f"{name}_1" / f"{name}.zip"
     model = MADDPG.load(path, device="cpu")
     # An entry under rl-zoo3's `normalize`: act on observations normalised with the run's final statistics.
-    statistics = path.parent / name / "vecnormalize.json"
+    statistics_file = path.parent / name / "vecnormalize.json"
     env = gym.make(ENV_ID)
-    vec_normalize = read_vec_normalize(statistics, DummyVecEnv([lambda: env])) if statistics.exists() else None
+    vec_normalize = (
+        read_vec_normalize(statistics_file, DummyVecEnv([lambda: env])) if statistics_file.exists() else None
+    )
     result = evaluate_agents(model, env, episodes, seed=first_episode_seed, vec_normalize=vec_normalize)
     summary = result.summary()
     return {"steps": model.num_timesteps, "updates": model._n_updates, **{m: summary[m] for m in METRICS}}

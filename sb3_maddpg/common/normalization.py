@@ -103,6 +103,10 @@ def read_vec_normalize(path: str | pathlib.Path, venv: VecEnv) -> VecNormalize:
     return env
 
 
+#: SB3's own loader (kept here, since :func:`plain_vec_normalize_loads` puts :func:`load_vec_normalize` in its place).
+_UNPICKLING_LOAD = VecNormalize.load
+
+
 def load_vec_normalize(load_path: str | pathlib.Path, venv: VecEnv, allow_pickle: bool | None = None) -> VecNormalize:
     """``VecNormalize.load``, safely: from the plain form beside ``load_path`` (:func:`plain_path`) when there
     is one, else from the pickle, with the opt-in only.
@@ -123,10 +127,6 @@ def load_vec_normalize(load_path: str | pathlib.Path, venv: VecEnv, allow_pickle
             "`sb3-maddpg ... --allow-pickle`; write_vec_normalize(env, path) then writes its plain form."
         )
     return _UNPICKLING_LOAD(str(load_path), venv)
-
-
-#: SB3's own loader (kept here, since :func:`plain_vec_normalize_loads` puts :func:`load_vec_normalize` in its place).
-_UNPICKLING_LOAD = VecNormalize.load
 
 
 def plain_vec_normalize_loads() -> AbstractContextManager:
