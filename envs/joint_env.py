@@ -5,15 +5,22 @@ adapter stacks the agents along a leading axis (zero-padding the smaller ones), 
 scalar team reward, and keeps everything per-agent in ``info``:
 
 - ``info["agent_rewards"]``: ``float32 (n_agents,)``, the agents' own rewards;
-- ``info["agent_terminations"]`` / ``info["agent_truncations"]``: ``bool (n_agents,)``;
+- ``info["agent_terminations"]`` / ``info["agent_truncations"]``: ``bool (n_agents,)``, how each agent
+  ended (it keeps its flag after it finished);
+- ``info["agent_alive"]``: ``bool (n_agents,)``, from the first step an agent finishes in: the agents that
+  took part in the step (an agent that terminates in a step is alive in it, and not from the next step on;
+  see :mod:`~sb3_maddpg.envs.joint_agents`);
 - ``info["metrics"]``: the env's task metrics (from its agents' infos), when it has any;
 - ``info["agent_episode_returns"]``: on the last step of an episode, each agent's return;
+- ``info["team_episode_returns"]``: on the last step, in an env of several teams, ``{team: return}``
+  (the mean or sum over the team's agents, as ``team_reward``), also one scalar per team,
+  ``info["team_return/<team>"]``, for ``Monitor``'s ``info_keywords``;
 - ``info["is_success"]``: on the last step of an episode, where the env names its success metric
   (``success_metric``, a key of its metrics): whether that metric is non-zero (SB3's
   ``EvalCallback`` reports its mean as ``eval/success_rate``, rl-zoo3's ``plot_train -y success``
   reads it from the monitor files);
 - ``info["state"]`` / ``info["next_state"]``: the global state before and after the step,
-  when the env offers one (``state_space`` and ``state()``).
+  when the env offers one (``state_space`` and ``state()``) and ``use_state`` is not ``False``.
 
 The adapter imports neither torch nor SB3.
 """
@@ -31,8 +38,22 @@ from gymnasium import spaces
 from pettingzoo.utils.env import ParallelEnv
 
 from sb3_maddpg.envs.checks import check_finite_actions, check_integer_actions
+from sb3_maddpg.envs.joint_agents import (
+    AgentProgress,
+    check_parallel_env,
+    env_name,
+    load_entry_point,
+    scalar_agents,
+    success_of,
+    team_indices,
+    team_return_infos,
+    warn_mixed_teams,
+    warn_without_flags,
+)
+from sb3_maddpg.envs.joint_spaces import agent_dims, default_team, joint_spaces, make_joint_env
 
 TEAM_REWARDS = ("mean", "sum")
+__all__ = ["TEAM_REWARDS", "AgentSpec", "JointEnv", "load_entry_point", "make_joint_env", "success_of"]
 
 
 @dataclass(frozen=True)
@@ -47,6 +68,8 @@ class AgentSpec:
     :param discrete: whether the actions are ``Discrete`` (else ``Box``)
     :param teams: each agent's team name (agents of one team share a reward or an index)
     :param state_dim: the size of the env's global state, or ``None`` when it offers none
+    :param alive_flags: the centralised critics also see each agent's alive flag (for envs whose
+        agents finish early: ``JointEnv(..., alive_flags=True)``)
     """
 
     names: tuple[str, ...]
@@ -55,6 +78,7 @@ class AgentSpec:
     discrete: bool
     teams: tuple[str, ...]
     state_dim: int | None = None
+    alive_flags: bool = False
 
     @property
     def n_agents(self) -> int:
@@ -97,21 +121,32 @@ class AgentSpec:
         return cls(names, (int(obs_dim),) * n_agents, act_dims, discrete, ("team",) * n_agents)
 
 
-def _default_team(agent: str) -> str:
-    """``adversary_0`` -> ``adversary``: mpe2 and PettingZoo name agents ``<role>_<index>``."""
-    head, _, tail = agent.rpartition("_")
-    return head if head and tail.isdigit() else agent
-
-
 class JointEnv(gym.Env):
     """Turn a PettingZoo ``ParallelEnv`` into one Gymnasium env with stacked agent arrays.
 
-    :param env: the parallel env (all agents present from reset to the end of the episode)
+    The episode lasts as long as the parallel env's: it ends when every agent has terminated or
+    been truncated, or when the env's agent list is empty. An agent that finishes earlier leaves
+    the step's dicts as PettingZoo removes it; from then on its observation row is zeros (where the
+    env returns none), its reward 0 and its action is not passed to the env, and
+    ``info["agent_alive"]`` marks it finished. The algorithms leave its later transitions out of its
+    losses (see :class:`~sb3_maddpg.MultiAgentReplayBuffer`).
+
+    :param env: the parallel env (an AEC env is refused: convert it with
+        ``pettingzoo.utils.conversions.aec_to_parallel``)
     :param team_reward: ``"mean"`` (default) or ``"sum"`` of the agents' rewards, returned as the
         scalar reward that SB3's ``Monitor`` and ``evaluate_policy`` see
     :param teams: the team of each agent, as a mapping or a function of the agent's name;
         by default the name without its ``_<index>`` suffix (``adversary_0`` -> ``adversary``)
     :param check_finite: raise a clear error when an observation or reward is NaN or inf
+    :param reward_team: the one team whose agents' rewards (their mean or sum, as ``team_reward``)
+        make the scalar reward, for envs whose teams compete (``"agent"`` in mpe2's
+        ``simple_tag``); ``None``: every agent's. An env with several teams and ``None`` warns once
+    :param use_state: pass the env's global state (``state()``) in ``info`` and in the agents' spec for
+        critics that read it: ``None`` (default) when the env has a Box ``state_space``; ``False``
+        never calls ``state()`` (for envs whose ``state()`` fails, such as multiwalker's after a fall)
+    :param alive_flags: the centralised critics also see each agent's alive flag besides the zeros of
+        a finished agent (as SuperSuit's ``black_death`` gives, plus the flag); for envs whose agents
+        finish early. ``False``: zeros alone, and the first early finish warns once
     """
 
     def __init__(
@@ -120,12 +155,17 @@ class JointEnv(gym.Env):
         team_reward: str = "mean",
         teams: Mapping[str, str] | Callable[[str], str] | None = None,
         check_finite: bool = True,
+        reward_team: str | None = None,
+        use_state: bool | None = None,
+        alive_flags: bool = False,
     ) -> None:
         if team_reward not in TEAM_REWARDS:
             raise ValueError(f"team_reward must be one of {TEAM_REWARDS}, got {team_reward!r}.")
+        check_parallel_env(env)
         self.par_env = env
         self.team_reward = team_reward
         self.check_finite = check_finite
+        self.use_state, self.alive_flags = use_state, bool(alive_flags)
         self.agents: tuple[str, ...] = tuple(env.possible_agents)
         self._agent_set = frozenset(self.agents)
         if len(self.agents) < 2:
@@ -134,6 +174,14 @@ class JointEnv(gym.Env):
                 "For a single-agent env use SB3's TD3 or DDPG directly."
             )
         self.agent_spec = self._build_spec(teams)
+        self.reward_team = reward_team
+        self._scalar_agents = scalar_agents(self.agent_spec.teams, reward_team)
+        self._team_indices = team_indices(self.agent_spec.teams)
+        if reward_team is None and not type(env).__module__.startswith("sb3_maddpg.envs"):
+            # The package's envs say on their pages (and their YAMLs) what their scalar follows.
+            warn_mixed_teams(env_name(env), self.agent_spec.teams)
+        self._progress = AgentProgress(self.agents)
+        self._warned_no_flags = False
         self.observation_space, self.action_space = self._joint_spaces()
         self._cache_layouts()
         self.metadata = dict(getattr(env, "metadata", {}))
@@ -145,71 +193,34 @@ class JointEnv(gym.Env):
 
     # -- spaces ---------------------------------------------------------------------------
     def _build_spec(self, teams: Mapping[str, str] | Callable[[str], str] | None) -> AgentSpec:
-        obs_dims, act_dims, kinds = [], [], set()
-        for agent in self.agents:
-            obs_space, act_space = self.par_env.observation_space(agent), self.par_env.action_space(agent)
-            if not isinstance(obs_space, spaces.Box):
-                raise ValueError(
-                    f"Agent {agent!r} has observation space {obs_space}: only Box observations are supported "
-                    "(flatten others with gymnasium.spaces.flatten or supersuit's flatten wrappers)."
-                )
-            obs_dims.append(int(np.prod(obs_space.shape)))
-            if isinstance(act_space, spaces.Discrete):
-                act_dims.append(int(act_space.n))
-                kinds.add("discrete")
-            elif isinstance(act_space, spaces.Box):
-                act_dims.append(int(np.prod(act_space.shape)))
-                kinds.add("box")
-            else:
-                raise ValueError(
-                    f"Agent {agent!r} has action space {act_space}: only Box and Discrete actions are supported."
-                )
-        if len(kinds) > 1:
-            raise ValueError("All agents must have the same kind of action space (all Box or all Discrete).")
+        obs_dims, act_dims, discrete = agent_dims(self.par_env, self.agents)
         if callable(teams):
             team_of = teams
         elif teams is not None:
             team_of = teams.__getitem__
         else:
-            team_of = _default_team
+            team_of = default_team
         state_dim = None
         state_space = getattr(self.par_env, "state_space", None)
-        if isinstance(state_space, spaces.Box):
+        if self.use_state and not isinstance(state_space, spaces.Box):
+            raise ValueError(
+                f"use_state=True, but {env_name(self.par_env)} has no Box state_space ({state_space}): "
+                "pass use_state=None or False."
+            )
+        if self.use_state is not False and isinstance(state_space, spaces.Box):
             state_dim = int(np.prod(state_space.shape))
         return AgentSpec(
             names=self.agents,
             obs_dims=tuple(obs_dims),
             act_dims=tuple(act_dims),
-            discrete="discrete" in kinds,
+            discrete=discrete,
             teams=tuple(team_of(a) for a in self.agents),
             state_dim=state_dim,
+            alive_flags=self.alive_flags,
         )
 
     def _joint_spaces(self) -> tuple[spaces.Box, spaces.Space]:
-        spec = self.agent_spec
-        n, obs_dim = spec.n_agents, spec.max_obs_dim
-        obs_low = np.full((n, obs_dim), -np.inf, dtype=np.float32)
-        obs_high = np.full((n, obs_dim), np.inf, dtype=np.float32)
-        for i, agent in enumerate(self.agents):
-            space = self.par_env.observation_space(agent)
-            obs_low[i, : spec.obs_dims[i]] = np.asarray(space.low, dtype=np.float32).reshape(-1)
-            obs_high[i, : spec.obs_dims[i]] = np.asarray(space.high, dtype=np.float32).reshape(-1)
-        # Padded entries are always zero: bound them to [0, 0] so the space stays exact.
-        for i in range(n):
-            obs_low[i, spec.obs_dims[i] :] = 0.0
-            obs_high[i, spec.obs_dims[i] :] = 0.0
-        observation_space = spaces.Box(obs_low, obs_high, dtype=np.float32)
-        if spec.discrete:
-            return observation_space, spaces.MultiDiscrete(np.array(spec.act_dims, dtype=np.int64))
-        act_dim = spec.max_act_dim
-        # Padded action dims keep low < high, else SB3's action scaling divides by zero.
-        act_low = np.full((n, act_dim), -1.0, dtype=np.float32)
-        act_high = np.full((n, act_dim), 1.0, dtype=np.float32)
-        for i, agent in enumerate(self.agents):
-            space = self.par_env.action_space(agent)
-            act_low[i, : spec.act_dims[i]] = np.asarray(space.low, dtype=np.float32).reshape(-1)
-            act_high[i, : spec.act_dims[i]] = np.asarray(space.high, dtype=np.float32).reshape(-1)
-        return observation_space, spaces.Box(act_low, act_high, dtype=np.float32)
+        return joint_spaces(self.par_env, self.agents, self.agent_spec)
 
     def _cache_layouts(self) -> None:
         """Precompute the per-agent shapes so stepping converts with one array operation."""
@@ -231,14 +242,20 @@ class JointEnv(gym.Env):
 
     # -- conversion -----------------------------------------------------------------------
     def _stack_obs(self, obs: Mapping[str, Any]) -> np.ndarray:
-        if obs.keys() != self._agent_set:
-            self._check_agents(obs.keys(), "observations")
-        if self._uniform_obs:
+        complete = obs.keys() == self._agent_set
+        if not complete and not obs.keys() <= self._agent_set:
+            extra = sorted(obs.keys() - self._agent_set)
+            raise RuntimeError(
+                f"The env's observations name agents {extra}, which are not in its possible_agents "
+                f"{list(self.agents)}: JointEnv cannot add agents mid-episode. List every agent in possible_agents."
+            )
+        if self._uniform_obs and complete:
             joint = np.array([obs[agent] for agent in self.agents], dtype=np.float32)
-        else:
+        else:  # an agent the env no longer returns (it finished) has a row of zeros
             joint = np.zeros(self.observation_space.shape, dtype=np.float32)
             for i, agent in enumerate(self.agents):
-                joint[i, : self.agent_spec.obs_dims[i]] = np.asarray(obs[agent], dtype=np.float32).reshape(-1)
+                if agent in obs:
+                    joint[i, : self.agent_spec.obs_dims[i]] = np.asarray(obs[agent], dtype=np.float32).reshape(-1)
         # One reduction: a NaN or inf anywhere makes the sum non-finite (then find the agent).
         if self.check_finite and not math.isfinite(float(joint.sum())) and not np.isfinite(joint).all():
             bad = self.agents[int(np.nonzero(~np.isfinite(joint).all(axis=1))[0][0])]
@@ -266,20 +283,25 @@ class JointEnv(gym.Env):
             for i, (agent, dim, shape, dtype) in enumerate(self._action_layout)
         }
 
-    def _check_agents(self, present: Any, what: str) -> None:
-        if set(present) != set(self.agents):
-            missing = sorted(set(self.agents) - set(present))
-            extra = sorted(set(present) - set(self.agents))
-            raise RuntimeError(
-                f"The env's {what} changed agents mid-episode (missing {missing}, unexpected {extra}). "
-                "JointEnv needs every agent from reset to the end of the episode; end the episode for all "
-                "agents at once, or keep finished agents in with a no-op action."
-            )
-
     def _global_state(self) -> np.ndarray | None:
-        if self.agent_spec.state_dim is None:
+        if self.agent_spec.state_dim is None or self.use_state is False:
             return None
-        return np.asarray(self.par_env.state(), dtype=np.float32).reshape(-1)
+        try:
+            state = self.par_env.state()
+        except Exception as error:
+            raise RuntimeError(
+                f"{env_name(self.par_env)}.state() failed ({type(error).__name__}: {error}). JointEnv asks "
+                "for the global state because the env has a state_space; pass JointEnv(env, use_state=False) "
+                "to leave it out (the centralised critics then read the agents' observations)."
+            ) from error
+        return np.asarray(state, dtype=np.float32).reshape(-1)
+
+    def set_use_state(self, use_state: bool) -> None:
+        """Stop (``False``) asking the env for its global state: the algorithms call this when no critic
+        reads it. The agents' spec keeps the state's size, so a model saved with it still fits."""
+        self.use_state = use_state
+        if use_state is False:
+            self._state = None
 
     def _team_metrics(self, infos: Mapping[str, Any]) -> dict[str, float] | None:
         """The task metrics: the same in every agent's info, so the first agent's."""
@@ -289,8 +311,16 @@ class JointEnv(gym.Env):
     # -- gymnasium API ----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        obs, infos = self.par_env.reset(seed=seed, options=options)
+        reset = self.par_env.reset(seed=seed, options=options)
+        if not (isinstance(reset, tuple) and len(reset) == 2):
+            raise TypeError(
+                f"{env_name(self.par_env)}.reset returned {type(reset).__name__}, not (observations, infos): "
+                "JointEnv needs a PettingZoo ParallelEnv (an AEC env's reset returns None; convert it with "
+                "pettingzoo.utils.conversions.aec_to_parallel)."
+            )
+        obs, infos = reset
         self._returns[:] = 0.0
+        self._progress.start(obs.keys() if obs.keys() != self._agent_set else self.agents)
         self._state = self._global_state()
         info: dict[str, Any] = {}
         metrics = self._team_metrics(infos)
@@ -301,20 +331,34 @@ class JointEnv(gym.Env):
         return self._stack_obs(obs), info
 
     def step(self, action: np.ndarray):
-        obs, rewards, terminations, truncations, infos = self.par_env.step(self._split_actions(action))
-        if rewards.keys() != self._agent_set:
-            self._check_agents(rewards.keys(), "rewards")
+        progress = self._progress
+        everyone_alive = progress.all_alive
+        actions = self._split_actions(action)
+        if not everyone_alive:
+            actions = progress.live_actions(actions, getattr(self.par_env, "agents", None))
+        obs, rewards, terminations, truncations, infos = self.par_env.step(actions)
         agents = self.agents
-        # Per-step conversions of a few values each: Python builtins beat numpy reductions here.
-        reward_list = [float(rewards[a]) for a in agents]
-        team = sum(reward_list)
-        if self.check_finite and not math.isfinite(team):
+        if everyone_alive and rewards.keys() == self._agent_set:
+            # Per-step conversions of a few values each: Python builtins beat numpy reductions here.
+            reward_list = [float(rewards[a]) for a in agents]
+            term_list = [bool(terminations[a]) for a in agents]
+            trunc_list = [bool(truncations[a]) for a in agents]
+        else:
+            reward_list, term_list, trunc_list = progress.step_values(rewards, terminations, truncations)
+        if self.check_finite and not math.isfinite(sum(reward_list)):
             bad = next(a for a, r in zip(agents, reward_list, strict=True) if not math.isfinite(r))
             raise ValueError(f"The env returned a NaN or inf reward for agent {bad!r}: fix the env's reward function.")
-        term_list = [bool(terminations[a]) for a in agents]
-        trunc_list = [bool(truncations[a]) for a in agents]
-        terminated = all(term_list)
-        done = any(term_list) or any(trunc_list)
+        alive = None if everyone_alive else progress.alive.copy()  # who took part in this step
+        if (any(term_list) or any(trunc_list)) and not (everyone_alive and (all(term_list) or all(trunc_list))):
+            progress.finish(term_list, trunc_list)
+            done = not progress.alive.any() or not getattr(self.par_env, "agents", True)
+            terminated = done and not (progress.truncated.any() or progress.alive.any())
+            if not (done or self.alive_flags or self._warned_no_flags):
+                self._warned_no_flags = True
+                warn_without_flags(env_name(self.par_env), agents, progress.alive)
+        else:  # nobody ended, or everyone at once (every env of this package)
+            terminated = all(term_list)
+            done = terminated or any(trunc_list)
         agent_rewards = np.array(reward_list, dtype=np.float32)
         self._returns += agent_rewards
         info: dict[str, Any] = {
@@ -322,6 +366,8 @@ class JointEnv(gym.Env):
             "agent_terminations": np.array(term_list),
             "agent_truncations": np.array(trunc_list),
         }
+        if alive is not None or not progress.all_alive:  # absent while every agent plays, as in batched envs
+            info["agent_alive"] = np.ones(len(agents), dtype=bool) if alive is None else alive
         metrics = self._team_metrics(infos)
         if metrics is not None:
             info["metrics"] = metrics
@@ -330,50 +376,25 @@ class JointEnv(gym.Env):
             self._state = self._global_state()
             info["next_state"] = self._state.copy()
         if done:
-            info["agent_episode_returns"] = self._returns.astype(np.float32)
-            if self.success_metric is not None:
-                info["is_success"] = success_of(metrics, self.success_metric)
+            self._end_episode(info, metrics)
+        return self._stack_obs(obs), self._scalar(reward_list), terminated, done and not terminated, info
+
+    def _scalar(self, reward_list: list[float]) -> float:
+        """The scalar reward: the mean (or sum) over every agent, or over ``reward_team``'s agents."""
+        chosen = self._scalar_agents
+        team = sum(reward_list) if chosen is None else sum(reward_list[i] for i in chosen)
         if self.team_reward == "mean":
-            team /= len(agents)
-        return self._stack_obs(obs), team, terminated, done and not terminated, info
+            team /= len(self.agents) if chosen is None else len(chosen)
+        return team
+
+    def _end_episode(self, info: dict[str, Any], metrics: Mapping[str, float] | None) -> None:
+        info["agent_episode_returns"] = self._returns.astype(np.float32)
+        info.update(team_return_infos(self._returns, self._team_indices, self.team_reward))
+        if self.success_metric is not None:
+            info["is_success"] = success_of(metrics, self.success_metric)
 
     def render(self):
         return self.par_env.render()
 
     def close(self) -> None:
         self.par_env.close()
-
-
-def success_of(metrics: Mapping[str, float] | None, success_metric: str) -> bool:
-    """The episode's success: whether its metric ``success_metric`` is non-zero at the last step."""
-    if metrics is None or success_metric not in metrics:
-        raise KeyError(
-            f"The env names success_metric={success_metric!r}, which is not among its metrics "
-            f"{sorted(metrics or {})}: name one of them, or None."
-        )
-    return bool(metrics[success_metric])
-
-
-def make_joint_env(
-    parallel_env_fn: Callable[..., ParallelEnv] | str,
-    team_reward: str = "mean",
-    teams: Mapping[str, str] | Callable[[str], str] | None = None,
-    **env_kwargs: Any,
-) -> JointEnv:
-    """Build a :class:`JointEnv` from a parallel-env factory (a callable or ``"module:attr"``).
-
-    Gymnasium's ``make`` passes every keyword here: the adapter's own (``team_reward``,
-    ``teams``) are taken out, the rest (``render_mode``, ``continuous_actions``, ...) go to
-    the env.
-    """
-    if isinstance(parallel_env_fn, str):
-        parallel_env_fn = load_entry_point(parallel_env_fn)
-    return JointEnv(parallel_env_fn(**env_kwargs), team_reward=team_reward, teams=teams)
-
-
-def load_entry_point(entry_point: str) -> Callable[..., Any]:
-    """The object an entry point ``"module.path:attr"`` names (as Gymnasium's registry spells them)."""
-    import importlib
-
-    module_name, _, attr = entry_point.partition(":")
-    return getattr(importlib.import_module(module_name), attr)

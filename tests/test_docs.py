@@ -55,6 +55,7 @@ SLOW_DOCUMENTS = {
     "docs/zoo.rst",
     "docs/extensions.rst",
     "docs/algorithms/iddpg.rst",
+    "docs/examples.rst",
 }
 
 
@@ -72,6 +73,10 @@ def shrink_budgets(command: str) -> str:
     for i, line in enumerate(lines):
         if re.search(r"\bsb3-maddpg train\b", line) and not re.search(r"(?<![\w-])-n[ =]\d", line):
             lines[i] = re.sub(r"(\bsb3-maddpg train\b)", rf"\1 -n {SHRUNK_OPTIONS['-n']}", line)
+        # A test has no screen: the human window's frame-rate cap (10 fps) would make each `enjoy` of -n 1000 steps
+        # sleep 100 s (tests/test_human_render.py tests the window itself).
+        if re.search(r"\bsb3-maddpg enjoy\b", line) and "--no-render" not in line:
+            lines[i] = re.sub(r"(\bsb3-maddpg enjoy\b)", r"\1 --no-render", lines[i])
     return "\n".join(lines)
 
 
@@ -145,7 +150,8 @@ def test_budgets_are_shrunk_only_where_they_are_larger():
     assert shrink_budgets("sb3-maddpg train -n 500000 --n-trials 50 --seed 3 -f logs") == (
         "sb3-maddpg train -n 1000 --n-trials 2 --seed 3 -f logs"
     )
-    assert shrink_budgets("sb3-maddpg enjoy -n 100 --exp-id 1") == "sb3-maddpg enjoy -n 100 --exp-id 1"
+    assert shrink_budgets("sb3-maddpg enjoy -n 100 --exp-id 1") == "sb3-maddpg enjoy --no-render -n 100 --exp-id 1"
+    assert shrink_budgets("sb3-maddpg enjoy --no-render -n 5") == "sb3-maddpg enjoy --no-render -n 5"
     assert shrink_budgets("a --eval-freq=10000 --max-total-trials 100") == "a --eval-freq 500 --max-total-trials 2"
     continued = "sb3-maddpg train --env E \\\n    --preset paper"
     assert shrink_budgets(continued) == "sb3-maddpg train -n 1000 --env E      --preset paper"

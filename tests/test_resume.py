@@ -170,13 +170,15 @@ class KilledMidSave(ResumableCheckpointCallback):
 
     def save(self):
         if self.num_timesteps == 2 * self.save_freq:
-            original = np.savez
+            from sb3_maddpg.common import persistence
 
-            def savez_then_die(file, *args, **kwargs):
+            original = persistence.write_buffer_file
+
+            def write_then_die(file, *args, **kwargs):
                 original(file, *args, **kwargs)
                 os.kill(os.getpid(), signal.SIGKILL)
 
-            np.savez = savez_then_die
+            persistence.write_buffer_file = write_then_die
         return super().save()
 
 

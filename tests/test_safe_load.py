@@ -9,6 +9,7 @@ import pathlib
 import pickle
 import zipfile
 
+import cloudpickle
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -217,7 +218,7 @@ def test_a_saved_model_loads_without_any_unpickling(saved, monkeypatch):
         raise AssertionError("something was unpickled")
 
     monkeypatch.setattr(pickle, "loads", refuse)
-    monkeypatch.setattr(safe_serialization.cloudpickle, "loads", refuse)
+    monkeypatch.setattr(cloudpickle, "loads", refuse)
     loaded = MADDPG.load(path, env=gym.make(SPREAD), force_reset=False)
     assert loaded.num_timesteps == model.num_timesteps and loaded._n_updates == model._n_updates
     assert loaded.lr_schedule(0.5) == model.lr_schedule(0.5) and loaded.train_freq == model.train_freq

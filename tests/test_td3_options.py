@@ -95,7 +95,7 @@ def test_twin_critic_model_saves_and_loads(tmp_path):
     ("options", "message"),
     [
         (dict(policy_kwargs=dict(n_critics=0)), "n_critics must be a positive integer"),
-        (dict(policy_delay=0), "policy_delay must be a positive integer"),
+        (dict(policy_delay=0), "policy_delay=0 is not valid: a positive integer"),
         (dict(target_policy_noise=-0.1), "target_policy_noise and target_noise_clip must be >= 0"),
     ],
 )

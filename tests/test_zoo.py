@@ -125,8 +125,8 @@ def test_every_entry_builds_and_trains(tmp_path, algo):
             str(tmp_path / "logs"),
             n_timesteps=40,
             eval_freq=-1,
-            # A small buffer and warm-up; every other value is the entry's.
-            hyperparams={"buffer_size": 100, "learning_starts": 24},
+            # A small buffer (with a batch that fits it) and warm-up; every other value is the entry's.
+            hyperparams={"buffer_size": 100, "batch_size": 32, "learning_starts": 24},
             config=str(registration.hyperparams_file(algo)),
             seed=0,
             log_interval=-1,
@@ -492,6 +492,7 @@ def _manager(tmp_path, env_id, **kwargs):
 def test_zoo_noise_keys_give_noise_shaped_per_agent(tmp_path, noise_type):
     registration.register()
     hyperparams = {"noise_type": noise_type, "noise_std": 0.3, "learning_starts": 20, "buffer_size": 200}
+    hyperparams["batch_size"] = 32
     model, saved = _manager(tmp_path, ENV, hyperparams=hyperparams).setup_experiment()
     shape = model.action_space.shape  # (3 agents, 5)
     assert model.action_noise().shape == shape and np.all(model.action_noise._sigma == np.float32(0.3))
@@ -533,6 +534,7 @@ def test_a_moved_rl_zoo3_internal_names_the_supported_versions(monkeypatch, modu
 
 def test_yaml_callback_entry_evaluates_by_env_id(tmp_path):
     entry = dict(read_yaml("maddpg")[SPEAKER], n_timesteps=60, learning_starts=20, buffer_size=200, n_envs=1)
+    entry["batch_size"] = 32
     kwargs = {"eval_env": SPEAKER, "eval_freq": 30, "n_eval_episodes": 1, "log_path": str(tmp_path / "evals")}
     entry["callback"] = [{"sb3_maddpg.common.callbacks.MetricsEvalCallback": kwargs}]
     conf = tmp_path / "conf.yml"

@@ -18,9 +18,27 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo.utils.env import ParallelEnv
 
-from sb3_maddpg.envs.checks import check_finite_actions
+from sb3_maddpg.envs.checks import check_finite_actions, integer_option
 
 from ..rendering import RENDER_MODES, human_window
+
+#: The most agents, landmarks or obstacles an option may ask for: a step's collision and observation
+#: work grows with the square of the entities (SimpleSpread with N=1000 took 22 s a step).
+MAX_ENTITIES = 100
+
+
+def count_option(name: str, value: Any, minimum: int = 1) -> int:
+    """A count of agents, landmarks or obstacles: a whole number in ``[minimum, MAX_ENTITIES]``.
+
+    :raises ValueError: for a non-integer (``inf``, ``2.7``) or a count out of range
+    """
+    count = integer_option(name, value, minimum)
+    if count > MAX_ENTITIES:
+        raise ValueError(
+            f"{name}={count} is above the limit of {MAX_ENTITIES} entities per kind (a step's work grows with their "
+            "square; sb3_maddpg.envs.mpe._base.MAX_ENTITIES)."
+        )
+    return count
 
 
 def positions(entities: Sequence[Any]) -> np.ndarray:

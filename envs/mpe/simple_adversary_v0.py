@@ -35,7 +35,7 @@ from mpe2 import simple_adversary_v3
 from pettingzoo.utils import parallel_to_aec
 from pettingzoo.utils.env import AECEnv
 
-from ._base import MetricTracker, MPEMetricsEnv, positions
+from ._base import MetricTracker, MPEMetricsEnv, count_option, positions
 from .metrics import closest_distance, covered_landmarks
 
 #: An agent reaches a landmark when closer than this many landmark sizes (mpe2's unshaped reward).
@@ -91,8 +91,7 @@ class raw_env(MPEMetricsEnv):
         render_mode: str | None = None,
         **mpe2_kwargs: Any,
     ) -> None:
-        if int(N) != N or N < 1:
-            raise ValueError(f"N (good agents and landmarks) must be a positive integer, got {N!r}.")
+        N = count_option("N (good agents and landmarks)", N)
         super().__init__(
             max_cycles=max_cycles,
             continuous_actions=continuous_actions,

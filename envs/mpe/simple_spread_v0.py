@@ -29,7 +29,7 @@ from mpe2.simple_spread.simple_spread import Scenario
 from pettingzoo.utils import parallel_to_aec
 from pettingzoo.utils.env import AECEnv
 
-from ._base import MetricTracker, MPEMetricsEnv, positions, sizes
+from ._base import MetricTracker, MPEMetricsEnv, count_option, positions, sizes
 from .metrics import closest_agent_distances, count_collisions_within
 
 #: An agent closer than this to a landmark occupies it (mpe2's ``Scenario.CAPTURE_RADIUS``).
@@ -78,8 +78,7 @@ class raw_env(MPEMetricsEnv):
         render_mode: str | None = None,
         **mpe2_kwargs: Any,
     ) -> None:
-        if int(N) != N or N < 1:
-            raise ValueError(f"N (agents and landmarks) must be a positive integer, got {N!r}.")
+        N = count_option("N (agents and landmarks)", N)
         if not 0.0 <= local_ratio <= 1.0:
             raise ValueError(f"local_ratio is a weight in [0, 1], got {local_ratio!r}.")
         super().__init__(

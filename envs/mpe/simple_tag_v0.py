@@ -30,7 +30,7 @@ from mpe2 import simple_tag_v3
 from pettingzoo.utils import parallel_to_aec
 from pettingzoo.utils.env import AECEnv
 
-from ._base import MetricTracker, MPEMetricsEnv, positions, sizes
+from ._base import MetricTracker, MPEMetricsEnv, count_option, positions, sizes
 from .metrics import count_contacts_between
 
 
@@ -74,11 +74,8 @@ class raw_env(MPEMetricsEnv):
         render_mode: str | None = None,
         **mpe2_kwargs: Any,
     ) -> None:
-        for name, value, low in (("num_good", num_good, 1), ("num_adversaries", num_adversaries, 1)):
-            if int(value) != value or value < low:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}.")
-        if int(num_obstacles) != num_obstacles or num_obstacles < 0:
-            raise ValueError(f"num_obstacles must be a non-negative integer, got {num_obstacles!r}.")
+        num_good, num_adversaries = count_option("num_good", num_good), count_option("num_adversaries", num_adversaries)
+        num_obstacles = count_option("num_obstacles", num_obstacles, 0)
         super().__init__(
             max_cycles=max_cycles,
             continuous_actions=continuous_actions,

@@ -23,6 +23,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo.utils import parallel_to_aec
 
+from sb3_maddpg.envs.checks import number_option
 from sb3_maddpg.envs.pressureplate.base import PlateEnvBase
 from sb3_maddpg.envs.pressureplate.core import PlateWorld
 from sb3_maddpg.envs.pressureplate.layouts import Layout, named_layout
@@ -76,8 +77,7 @@ class PressurePlateEnv(PlateEnvBase):
         layout = named_layout(layout) if isinstance(layout, str) else layout
         if reward_version not in REWARD_VERSIONS:
             raise ValueError(f"reward_version must be one of {REWARD_VERSIONS}, got {reward_version!r}.")
-        if distance_scale <= 0:
-            raise ValueError(f"distance_scale must be positive, got {distance_scale}.")
+        distance_scale = number_option("distance_scale", distance_scale, 0, strictly=True)
         n_agents = layout.n_doors + 1
         if layout.n_starts < n_agents:
             raise ValueError(

@@ -26,9 +26,23 @@ CODE_EMPTY, CODE_AGENT, CODE_PLATE, CODE_WALL, CODE_CLOSED_DOOR, CODE_GOAL, CODE
 N_CODES = 7
 
 
+#: The widest ``sensor_range``: each agent's window is ``m x m`` per layer and the grids are padded by ``m // 2``
+#: cells (``sensor_range=10000`` took about 7 GB and ended in ``MemoryError``).
+MAX_SENSOR_RANGE = 100
+
+
 def window_size(sensor_range: int) -> int:
-    """Upstream's window side ``m``: ``2 * (sensor_range // 2) + 1`` (5 for the default range 4)."""
-    return 2 * (integer_option("sensor_range", sensor_range, 0) // 2) + 1
+    """Upstream's window side ``m``: ``2 * (sensor_range // 2) + 1`` (5 for the default range 4).
+
+    :raises ValueError: for a range that is not a whole number in ``[0, MAX_SENSOR_RANGE]``
+    """
+    sensor_range = integer_option("sensor_range", sensor_range, 0)
+    if sensor_range > MAX_SENSOR_RANGE:
+        raise ValueError(
+            f"sensor_range={sensor_range} is above the limit of {MAX_SENSOR_RANGE} (each agent's window and the padded "
+            "grids grow with its square; sb3_maddpg.envs.pressureplate.sensors.MAX_SENSOR_RANGE)."
+        )
+    return 2 * (sensor_range // 2) + 1
 
 
 def pad_grid(grid: np.ndarray, size: int, fill: float) -> np.ndarray:

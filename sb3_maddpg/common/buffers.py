@@ -30,6 +30,7 @@ class MultiAgentReplayBufferSamples(NamedTuple):
     next_states: th.Tensor | None
     sub_policies: th.Tensor | None = None  # (B, N) long: the sub-policy each agent acted with (ensembles)
     discounts: th.Tensor | None = None  # SB3's n-step field; always None here
+    agent_alive: th.Tensor | None = None  # (B, N) float: 1 where the agent took part in the step; None: all did
 
 
 class BatchedInfos(list):
@@ -130,6 +131,10 @@ class MultiAgentReplayBuffer(ReplayBuffer):
         self.current_sub_policies: np.ndarray | None = None
         if self.n_sub_policies > 1:
             self.sub_policies = np.zeros((self.buffer_size, self.n_envs, self.n_agents), dtype=np.int16)
+        #: ``(buffer_size, n_envs, N)`` bool, ``info["agent_alive"]``: whether each agent took part in the step
+        #: (agents that finish early, :class:`~sb3_maddpg.envs.JointEnv`). Made at the first step where an agent
+        #: is not alive; ``None`` until then, and for envs where every agent plays to the end.
+        self.agent_alive: np.ndarray | None = None
 
     def add(
         self,
@@ -164,6 +169,8 @@ class MultiAgentReplayBuffer(ReplayBuffer):
         if self.state_dim is not None:
             self.states[self.pos] = infos.states
             self.next_states[self.pos] = infos.next_states
+        if getattr(self, "agent_alive", None) is not None:  # the batched envs' agents all play to the end
+            self.agent_alive[self.pos] = True
 
     def _add_agent_values_per_env(self, infos: list[dict[str, Any]], reward: np.ndarray, done: np.ndarray) -> None:
         """The same from the info dicts of any VecEnv, one env at a time."""
@@ -182,6 +189,15 @@ class MultiAgentReplayBuffer(ReplayBuffer):
             if self.state_dim is not None:
                 self.states[pos, env_idx] = info["state"]
                 self.next_states[pos, env_idx] = info["next_state"]
+            alive = info.get("agent_alive")
+            if getattr(self, "agent_alive", None) is not None or (alive is not None and not alive.all()):
+                self._alive_rows()[pos, env_idx] = True if alive is None else alive
+
+    def _alive_rows(self) -> np.ndarray:
+        """The alive mask, made (every earlier step: every agent alive) at the first step with a finished agent."""
+        if getattr(self, "agent_alive", None) is None:  # a buffer saved before the mask existed has none
+            self.agent_alive = np.ones((self.buffer_size, self.n_envs, self.n_agents), dtype=bool)
+        return self.agent_alive
 
     def sample(
         self, batch_size: int, env: VecNormalize | None = None, team: bool = True
@@ -232,7 +248,10 @@ class MultiAgentReplayBuffer(ReplayBuffer):
             next_states = self.to_torch(self.next_states[batch_inds, env_indices], copy=False)
         if self.n_sub_policies > 1:
             sub_policies = self.to_torch(self.sub_policies[batch_inds, env_indices], copy=False).long()
-        return MultiAgentReplayBufferSamples(*tensors, states, next_states, sub_policies)
+        alive = getattr(self, "agent_alive", None)
+        if alive is not None:
+            alive = self.to_torch(alive[batch_inds, env_indices].astype(np.float32), copy=False)
+        return MultiAgentReplayBufferSamples(*tensors, states, next_states, sub_policies, agent_alive=alive)
 
     def check_fits(
         self,

@@ -53,6 +53,7 @@ from sb3_maddpg.common.episodes import (
     show_last_obs,
     start_new_episodes,
 )
+from sb3_maddpg.common.load_limits import parse_json
 from sb3_maddpg.common.normalization import set_vec_normalize_statistics, vec_normalize_statistics
 from sb3_maddpg.common.persistence import remove_stale_temporaries, save_model, with_suffix
 from sb3_maddpg.common.safe_serialization import MANIFEST_MEMBER, from_plain, to_plain
@@ -149,7 +150,7 @@ def save_checkpoint(model: BaseAlgorithm, path: str | pathlib.Path, replay_buffe
 
 
 def read_resume_state(path: str | pathlib.Path) -> dict[str, Any]:
-    """The resume state of a checkpoint.
+    """The resume state of a checkpoint, with the algorithm and the seed its model records.
 
     :raises ValueError: for a model file that is not a resumable checkpoint
     """
@@ -160,34 +161,74 @@ def read_resume_state(path: str | pathlib.Path) -> dict[str, Any]:
                 "write checkpoints with sb3_maddpg.common.checkpoints.ResumableCheckpointCallback "
                 "(`sb3-maddpg train --save-freq N` does)."
             )
-        state = json.loads(zf.read(RESUME_MEMBER).decode())
-        state["algorithm"] = json.loads(zf.read(MANIFEST_MEMBER).decode()).get("algorithm")
+        state = parse_json(zf.read(RESUME_MEMBER), f"{path} (member {RESUME_MEMBER!r})")
+        state["algorithm"] = parse_json(zf.read(MANIFEST_MEMBER), f"{path} (its manifest)").get("algorithm")
+        state["seed"] = parse_json(zf.read("data"), f"{path} (member 'data')").get("seed")
     return state
 
 
-def latest_checkpoint(folder: str | pathlib.Path, pattern: str = "**/*_steps.zip") -> pathlib.Path:
-    """The newest complete resumable checkpoint in ``folder`` or its sub-folders (by write time, then steps).
+def _buffer_problem(path: pathlib.Path) -> str | None:
+    """Why the replay buffer file at ``path`` cannot be read back (``None``: its zip and checksums are sound)."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            bad = zf.testzip()
+    except (zipfile.BadZipFile, OSError, EOFError) as error:
+        return f"{type(error).__name__}: {error}"
+    return None if bad is None else f"its member {bad!r} fails its checksum"
 
-    :param folder: where to look
-    :param pattern: the checkpoints' glob pattern, relative to ``folder``
-    :raises FileNotFoundError: when there is none
-    """
-    candidates = []
-    for path in pathlib.Path(folder).glob(pattern):
+
+def _candidates(folder: pathlib.Path, pattern: str) -> list[tuple[pathlib.Path, dict[str, Any]]]:
+    """The complete resumable checkpoints under ``folder``, newest first (by write time, then steps)."""
+    found = []
+    for path in folder.glob(pattern):
         try:
             state = read_resume_state(path)
-        except (ValueError, zipfile.BadZipFile, OSError, KeyError):
+        except (ValueError, zipfile.BadZipFile, OSError, KeyError, AttributeError, TypeError):
             continue
         if state.get("replay_buffer") and not (path.parent / state["replay_buffer"]).exists():
             continue  # its buffer was pruned (keep_replay_buffers)
         match = _STEPS.search(path.name)
-        candidates.append((path.stat().st_mtime_ns, int(match.group(1)) if match else 0, str(path)))
-    if not candidates:
-        raise FileNotFoundError(
-            f"No resumable checkpoint under {folder}: train with ResumableCheckpointCallback "
-            "(`sb3-maddpg train --save-freq N`) to write them."
+        found.append(((path.stat().st_mtime_ns, int(match.group(1)) if match else 0, str(path)), path, state))
+    return [(path, state) for _, path, state in sorted(found, key=lambda item: item[0], reverse=True)]
+
+
+def latest_checkpoint(
+    folder: str | pathlib.Path, pattern: str = "**/*_steps.zip", algorithm: str | None = None, seed: int | None = None
+) -> pathlib.Path:
+    """The newest complete resumable checkpoint in ``folder`` or its sub-folders (by write time, then steps)
+    whose replay buffer is readable; a corrupt newer one is passed over with a warning.
+
+    :param folder: where to look
+    :param pattern: the checkpoints' glob pattern, relative to ``folder``
+    :param algorithm: only checkpoints of this algorithm (its class name, ``"MADDPG"``)
+    :param seed: only checkpoints of runs with this seed
+    :raises FileNotFoundError: when there is none (naming the checkpoints that did not match)
+    """
+    candidates = _candidates(pathlib.Path(folder), pattern)
+    matching = [
+        (path, state)
+        for path, state in candidates
+        if (algorithm is None or state.get("algorithm") == algorithm) and (seed is None or state.get("seed") == seed)
+    ]
+    for path, state in matching:
+        problem = _buffer_problem(path.parent / state["replay_buffer"]) if state.get("replay_buffer") else None
+        if problem is None:
+            return path
+        warnings.warn(
+            f"The replay buffer of {path} ({state['replay_buffer']}) cannot be read ({problem}): "
+            "trying the previous checkpoint.",
+            stacklevel=2,
         )
-    return pathlib.Path(max(candidates)[2])
+    others = ", ".join(f"{path} ({state.get('algorithm')}, seed {state.get('seed')})" for path, state in candidates[:5])
+    wanted = " and ".join(
+        part for part in (algorithm and f"algorithm {algorithm}", seed is not None and f"seed {seed}") if part
+    )
+    raise FileNotFoundError(
+        f"No resumable checkpoint{' of ' + wanted if wanted else ''} with a readable replay buffer under {folder}"
+        + (f" (there are: {others})" if others else "")
+        + ": train with ResumableCheckpointCallback (`sb3-maddpg train --save-freq N`) to write them, or name "
+        "the checkpoint to resume."
+    )
 
 
 def resume(

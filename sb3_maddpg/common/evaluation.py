@@ -36,19 +36,25 @@ class EvaluationResult:
     :param agent_returns: ``(episodes, n_agents)`` each agent's return
     :param final_metrics: each task metric at the last step of every episode
     :param episode_lengths: steps per episode
+    :param team_returns: each team's return per episode (``info["team_episode_returns"]`` of a
+        :class:`~sb3_maddpg.envs.JointEnv`: the mean or sum over the team's agents)
     """
 
     episode_returns: np.ndarray
     agent_returns: np.ndarray
     final_metrics: dict[str, np.ndarray] = field(default_factory=dict)
     episode_lengths: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    team_returns: dict[str, np.ndarray] = field(default_factory=dict)
 
     def mean(self, metric: str) -> float:
         return float(np.mean(self.final_metrics[metric]))
 
     def summary(self) -> dict[str, float]:
-        """Means over episodes: the return and every final metric."""
+        """Means over episodes: the return, each team's return (``return/<team>``, envs of several teams)
+        and every final metric."""
         out = {"return": float(np.mean(self.episode_returns))}
+        if len(self.team_returns) > 1:
+            out.update({f"return/{team}": float(np.mean(values)) for team, values in self.team_returns.items()})
         out.update({key: float(np.mean(values)) for key, values in self.final_metrics.items()})
         return out
 
@@ -84,6 +90,7 @@ def evaluate_agents(
     normalize = vec_normalize.normalize_obs if vec_normalize is not None and vec_normalize.norm_obs else None
     returns, agent_returns, lengths = [], [], []
     metrics: dict[str, list[float]] = {}
+    team_returns: dict[str, list[float]] = {}
     for episode in range(n_episodes):
         obs, info = env.reset(seed=seed + episode)
         done, total, length, agent_total = False, 0.0, 0, 0.0
@@ -100,9 +107,12 @@ def evaluate_agents(
         agent_returns.append(np.asarray(agent_total, dtype=np.float64))
         for key, value in info.get("metrics", {}).items():
             metrics.setdefault(key, []).append(float(value))
+        for team, value in info.get("team_episode_returns", {}).items():
+            team_returns.setdefault(team, []).append(float(value))
     return EvaluationResult(
         episode_returns=np.asarray(returns),
         agent_returns=np.stack(agent_returns),
         final_metrics={key: np.asarray(values) for key, values in metrics.items()},
         episode_lengths=np.asarray(lengths),
+        team_returns={team: np.asarray(values) for team, values in team_returns.items()},
     )

@@ -10,14 +10,17 @@ instead; the pickle is unpickled only with the opt-in (see
 from __future__ import annotations
 
 import json
+import math
 import pathlib
 from contextlib import AbstractContextManager
 from typing import Any
 from unittest import mock
 
+import numpy as np
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
+from sb3_maddpg.common.load_limits import parse_json, read_file_bytes
 from sb3_maddpg.common.persistence import write_atomically
 from sb3_maddpg.common.safe_serialization import (
     ALLOW_PICKLE_ENV_VAR,
@@ -58,9 +61,17 @@ def set_vec_normalize_statistics(env: VecNormalize, state: dict[str, Any], sourc
     :raises ValueError: when the observation statistics do not fit ``env``'s observation space
     """
     current = _running_means(env)
+    if not isinstance(state, dict) or "ret_rms" not in state:
+        raise ValueError(f"{source} has no VecNormalize statistics (its key 'ret_rms' is missing).")
     saved = state.get("obs_rms_by_key", {"": state["obs_rms"]} if "obs_rms" in state else {})
+    if not isinstance(saved, dict) or set(current) - set(saved):
+        raise ValueError(
+            f"{source} has no observation statistics for {sorted(set(current) - set(saved or {}))} (its key "
+            "'obs_rms_by_key'), but the env normalises its observations: load the statistics saved with this env."
+        )
+    ret_rms = check_running_mean_std(from_plain(state["ret_rms"]), f"{source}, key 'ret_rms'")
     for key, rms in saved.items():
-        values = from_plain(rms)
+        values = check_running_mean_std(from_plain(rms), f"{source}, key 'obs_rms_by_key'[{key!r}]")
         if key not in current or values["mean"].shape != current[key].mean.shape:
             expected = {name: rms.mean.shape for name, rms in current.items()}
             found = {name: from_plain(item)["mean"].shape for name, item in saved.items()}
@@ -69,9 +80,63 @@ def set_vec_normalize_statistics(env: VecNormalize, state: dict[str, Any], sourc
                 "load the statistics saved with this env id and these env_kwargs."
             )
         vars(current[key]).update(values)
-    vars(env.ret_rms).update(from_plain(state["ret_rms"]))
+    vars(env.ret_rms).update(ret_rms)
     if "returns" in state:
-        env.returns = from_plain(state["returns"])
+        returns = from_plain(state["returns"])
+        if not (isinstance(returns, np.ndarray) and returns.shape == env.returns.shape and np.isfinite(returns).all()):
+            raise ValueError(f"{source}, key 'returns': not {env.returns.shape[0]} finite discounted returns.")
+        env.returns = returns
+
+
+def check_running_mean_std(values: Any, source: str) -> dict[str, Any]:
+    """A ``RunningMeanStd``'s attributes: ``mean`` and ``var`` finite arrays of one shape, ``var >= 0``, ``count``
+    finite and > 0 (a NaN or negative variance would give NaN or constant observations).
+
+    :raises ValueError: naming ``source`` and the attribute
+    """
+    if not isinstance(values, dict) or set(values) != {"mean", "var", "count"}:
+        found = sorted(values) if isinstance(values, dict) else type(values).__name__
+        raise ValueError(f"{source}: a running mean and variance holds 'mean', 'var' and 'count', not {found}.")
+    mean, var, count = (np.asarray(values[name]) for name in ("mean", "var", "count"))
+    for name, array in (("mean", mean), ("var", var), ("count", count)):
+        if array.dtype.kind not in "fiu" or not np.isfinite(array).all():
+            raise ValueError(f"{source}: its {name!r} is not finite numbers ({values[name]!r:.80}).")
+    if mean.shape != var.shape or (var < 0).any() or count.shape != () or count <= 0:
+        raise ValueError(
+            f"{source}: 'mean' and 'var' must have one shape (they have {mean.shape} and {var.shape}), 'var' be "
+            f">= 0 and 'count' a number > 0 (it is {values['count']!r})."
+        )
+    return values
+
+
+def check_settings(settings: dict[str, Any], source: str) -> dict[str, Any]:
+    """Every key of :data:`SETTINGS` present and in range (booleans, positive finite clips and epsilon,
+    ``gamma`` in [0, 1], ``norm_obs_keys`` ``None`` or a list of strings).
+
+    :raises ValueError: naming ``source`` and the key
+    """
+    missing = [name for name in SETTINGS if name not in settings]
+    if missing:
+        raise ValueError(f"{source}: its settings lack the keys {missing}; write the file with write_vec_normalize.")
+
+    def positive(value: Any) -> bool:
+        return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0
+
+    checks = {
+        "norm_obs": lambda value: isinstance(value, bool),
+        "norm_reward": lambda value: isinstance(value, bool),
+        "clip_obs": positive,
+        "clip_reward": positive,
+        "epsilon": positive,
+        "gamma": lambda value: isinstance(value, (int, float)) and not isinstance(value, bool) and 0 <= value <= 1,
+        "norm_obs_keys": lambda value: (
+            value is None or (isinstance(value, list) and all(isinstance(key, str) for key in value))
+        ),
+    }
+    for name, check in checks.items():
+        if not check(settings[name]):
+            raise ValueError(f"{source}: its setting {name!r} is {settings[name]!r}, which VecNormalize cannot use.")
+    return {name: settings[name] for name in SETTINGS}
 
 
 def plain_path(pickle_path: str | pathlib.Path) -> pathlib.Path:
@@ -94,10 +159,13 @@ def read_vec_normalize(path: str | pathlib.Path, venv: VecEnv) -> VecNormalize:
 
     :raises ValueError: for a file that is not one, or statistics that do not fit ``venv``
     """
-    content = json.loads(pathlib.Path(path).read_text())
+    content = parse_json(read_file_bytes(path, str(path)), str(path))
     if not isinstance(content, dict) or FORMAT_KEY not in content:
         raise ValueError(f"{path} is not a VecNormalize file written by sb3-maddpg (no {FORMAT_KEY!r} key).")
-    settings = {name: content["settings"][name] for name in SETTINGS if name in content["settings"]}
+    for key in ("settings", "statistics"):
+        if not isinstance(content.get(key), dict):
+            raise ValueError(f"{path}: its key {key!r} is missing or not a JSON object.")
+    settings = check_settings(content["settings"], str(path))
     env = VecNormalize(venv, **settings)
     set_vec_normalize_statistics(env, content["statistics"], source=str(path))
     return env

@@ -28,17 +28,21 @@ from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 from stable_baselines3.common.utils import safe_mean
+from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_maddpg.common.buffers import MultiAgentReplayBuffer
 from sb3_maddpg.common.ensembles import as_sub_policy_indices, draw_sub_policies, team_index
+from sb3_maddpg.common.env_wrapping import as_joint_env, leave_out_unused_state
 from sb3_maddpg.common.noise import vectorized_action_noise
 from sb3_maddpg.common.persistence import (
     check_agent_spec,
+    model_file_name,
     read_model_data,
     read_replay_buffer_into,
     save_model,
     write_replay_buffer,
 )
+from sb3_maddpg.common.validation import check_buffer_spaces, check_loaded_settings
 from sb3_maddpg.envs.joint_env import AgentSpec
 
 
@@ -67,6 +71,11 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         except AttributeError:
             return None
 
+    @staticmethod
+    def _wrap_env(env: GymEnv, verbose: int = 0, monitor_wrapper: bool = True) -> VecEnv:
+        """SB3's wrapping, once a PettingZoo env is in a ``JointEnv`` (:mod:`~sb3_maddpg.common.env_wrapping`)."""
+        return OffPolicyAlgorithm._wrap_env(as_joint_env(env), verbose, monitor_wrapper)
+
     def _setup_model(self) -> None:
         env_spec = self._agent_spec_of(self.env) if self.env is not None else None
         check_agent_spec(self.agent_spec, env_spec)
@@ -75,6 +84,8 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         )
         self.policy_kwargs = {**self.policy_kwargs, "agent_spec": self.agent_spec, **self._algorithm_policy_kwargs()}
         self._setup_replay_buffer_kwargs()
+        n_agents = self.agent_spec.n_agents
+        check_buffer_spaces(self.observation_space, self.action_space, self.replay_buffer_kwargs, n_agents)
         # Without an env (a model loaded to predict) a one-transition buffer will do:
         # _setup_learn builds the full one if the model is given an env and trained.
         full_size, self.buffer_size = self.buffer_size, self.buffer_size if self.env is not None else 1
@@ -82,6 +93,7 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
             super()._setup_model()
         finally:
             self.buffer_size = full_size
+        leave_out_unused_state(self.env, getattr(self.policy, "uses_state", True))
 
     def _algorithm_policy_kwargs(self) -> dict[str, Any]:
         """Policy keyword arguments the algorithm sets (none here)."""
@@ -335,6 +347,9 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
             for files you trust); ``None``: the environment variable ``SB3_MADDPG_ALLOW_PICKLE``
         """
         source, data = read_model_data(cls, path, custom_objects, allow_pickle)
+        # custom_objects replace the file's entries as the caller says (rl-zoo3's enjoy: learning_rate=0.0).
+        from_file = {key: value for key, value in data.items() if key not in (custom_objects or {})}
+        check_loaded_settings(cls, from_file, kwargs, model_file_name(path), f"{cls.__name__}.load")
         if env is not None:
             check_agent_spec(data.get("agent_spec"), cls._agent_spec_of(cls._wrap_env(env, 0)))
         return super().load(

@@ -16,26 +16,23 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.save_util import load_from_pkl
 
+from sb3_maddpg.common.buffer_files import read_buffer_file, write_buffer_file
 from sb3_maddpg.common.buffers import check_replay_buffer_fits
+from sb3_maddpg.common.data_entries import decode_entries, plain_forms
+from sb3_maddpg.common.load_limits import parse_json, read_file_bytes, read_zip_members
 from sb3_maddpg.common.safe_serialization import (
     FORMAT_VERSION,
     MANIFEST_MEMBER,
     NoPlainForm,
     PickleRequiredError,
     class_name,
-    decode_entries,
-    from_plain,
     opt_in_hint,
     pickle_allowed,
-    plain_forms,
-    resolve_class,
     to_plain,
 )
 from sb3_maddpg.envs.joint_env import AgentSpec
 
 PathLike = str | pathlib.Path | io.BufferedIOBase
-#: The ``.npz`` member of a saved replay buffer that holds its plain metadata.
-BUFFER_METADATA = "__sb3_maddpg_metadata__"
 
 
 def with_suffix(path: str | pathlib.Path, suffix: str) -> pathlib.Path:
@@ -95,39 +92,45 @@ def remove_stale_temporaries(folder: str | pathlib.Path, name: str = "*") -> lis
     return removed
 
 
-def read_archive(path: PathLike) -> tuple[PathLike, dict[str, Any], dict[str, Any]]:
-    """Read a saved model's ``data`` JSON and the plain-form manifest, without unpickling anything.
+def model_file_name(path: PathLike) -> str:
+    """What messages call a model file."""
+    return "the model file" if isinstance(path, io.BufferedIOBase) else str(with_suffix(path, "zip"))
 
-    :return: what to hand SB3's loader (the path, or the bytes of a file object, which is read once),
-        the parsed ``data`` entries, and the manifest (empty for a file saved before it existed)
-    :raises ValueError: when the file is missing its data or is not a readable model archive
+
+def read_archive(path: PathLike) -> tuple[io.BytesIO, dict[str, Any], dict[str, Any]]:
+    """Read a saved model once, into memory and within :data:`~sb3_maddpg.common.load_limits.LIMITS`:
+    its ``data`` JSON and the plain-form manifest, without unpickling anything.
+
+    :return: the file's bytes, for SB3's loader (so that it reads what was checked here, not the path
+        again), the parsed ``data`` entries, and the manifest (empty for a file saved before it existed)
+    :raises ValueError: when the file is missing its data, is above a limit, or is not a readable model archive
     """
     if isinstance(path, io.BufferedIOBase):
-        source: PathLike = io.BytesIO(path.read())
         name = "the model file"
     else:
-        source = with_suffix(path, "zip")
-        name = str(source)
-        if not source.exists():
-            raise FileNotFoundError(f"No saved model at {source}.")
+        path = with_suffix(path, "zip")
+        name = str(path)
+        if not path.exists():
+            raise FileNotFoundError(f"No saved model at {path}.")
     try:
-        with zipfile.ZipFile(source) as zf:
-            members = zf.namelist()
-            if "data" not in members or "policy.pth" not in members:
-                raise ValueError("it has no 'data' or 'policy.pth' entry")
-            bad_member = zf.testzip()
-            if bad_member is not None:
-                raise ValueError(f"the entry {bad_member!r} fails its checksum")
-            raw = json.loads(zf.read("data").decode())
-            manifest = json.loads(zf.read(MANIFEST_MEMBER).decode()) if MANIFEST_MEMBER in members else {}
-    except (zipfile.BadZipFile, ValueError, json.JSONDecodeError, EOFError, OSError) as error:
+        content = read_file_bytes(path, name)
+        members = read_zip_members(content, name)
+        if "data" not in members or "policy.pth" not in members:
+            raise ValueError("it has no 'data' or 'policy.pth' entry")
+        raw = parse_json(members["data"], f"{name} (member 'data')")
+        manifest = (
+            parse_json(members[MANIFEST_MEMBER], f"{name} (member {MANIFEST_MEMBER!r})")
+            if (MANIFEST_MEMBER in members)
+            else {}
+        )
+        if not isinstance(raw, dict) or not isinstance(manifest, dict):
+            raise ValueError("its 'data' or manifest is not a JSON object")
+    except (zipfile.BadZipFile, ValueError, EOFError, OSError) as error:
         raise ValueError(
-            f"{name} is not a readable sb3-maddpg model (truncated or corrupt: {error}). "
+            f"{name} is not a readable sb3-maddpg model (truncated or corrupt, or above a size limit: {error}). "
             "Load an earlier checkpoint (CheckpointCallback keeps them) or save the model again."
         ) from error
-    if isinstance(source, io.BytesIO):
-        source.seek(0)
-    return source, raw, manifest
+    return io.BytesIO(content), raw, manifest
 
 
 def read_model_data(
@@ -149,7 +152,7 @@ def read_model_data(
     """
     source, raw, manifest = read_archive(path)
     loader = f"{algorithm.__name__}.load"
-    name = "the model file" if isinstance(source, io.BytesIO) else str(source)
+    name = model_file_name(path)
     data = decode_entries(raw, manifest.get("plain", {}), custom_objects, pickle_allowed(allow_pickle), name, loader)
     check_algorithm(algorithm, manifest.get("algorithm"), data.get("policy_class"), name)
     buffer_class = data.get("replay_buffer_class")
@@ -222,7 +225,8 @@ def save_model(
 
 # -- replay buffers ----------------------------------------------------------------------------------
 def write_replay_buffer(buffer: ReplayBuffer, path: PathLike, num_timesteps: int | None = None) -> None:
-    """Save a replay buffer as NumPy arrays (``np.savez``) and plain metadata, atomically.
+    """Save a replay buffer as NumPy arrays (a ``.npz`` of its filled rows, see
+    :mod:`~sb3_maddpg.common.buffer_files`) and plain metadata, atomically.
 
     SB3's path convention is kept (``.pkl`` is added when the path has none) so that SB3's and
     rl-zoo3's file names still work; the content is a ``.npz`` archive, which
@@ -232,7 +236,7 @@ def write_replay_buffer(buffer: ReplayBuffer, path: PathLike, num_timesteps: int
     :param path: the destination
     :param num_timesteps: the model's step count, recorded so that a buffer is matched to its model
     """
-    arrays = {name: value for name, value in vars(buffer).items() if isinstance(value, np.ndarray)}
+    arrays = {name for name, value in vars(buffer).items() if isinstance(value, np.ndarray)}
     try:
         attributes = {name: to_plain(value) for name, value in vars(buffer).items() if name not in arrays}
     except NoPlainForm as error:
@@ -250,7 +254,7 @@ def write_replay_buffer(buffer: ReplayBuffer, path: PathLike, num_timesteps: int
     def write(target: PathLike) -> None:
         file = target if isinstance(target, io.BufferedIOBase) else open(target, "wb")  # noqa: SIM115
         try:
-            np.savez(file, **{BUFFER_METADATA: np.array(json.dumps(metadata))}, **arrays)
+            write_buffer_file(file, buffer, metadata)
         finally:
             if file is not target:
                 file.close()
@@ -274,7 +278,9 @@ def read_replay_buffer(
 ) -> tuple[ReplayBuffer, dict[str, Any]]:
     """Load a replay buffer written by :func:`write_replay_buffer`, running no code from the file.
 
-    A pickled buffer (SB3's format, and sb3-maddpg's before this one) is unpickled only with the opt-in.
+    A ``.npz`` buffer is checked against its own metadata before any array is unpacked
+    (:func:`~sb3_maddpg.common.buffer_files.read_buffer_file`). A pickled buffer (SB3's format, and
+    sb3-maddpg's before this one) is unpickled only with the opt-in.
 
     :return: the buffer and its metadata (empty for a pickled buffer)
     :raises PickleRequiredError: for a pickled buffer without the opt-in
@@ -292,14 +298,7 @@ def read_replay_buffer(
             if not isinstance(buffer, ReplayBuffer):
                 raise ValueError(f"{path} holds a {type(buffer).__name__}, not a replay buffer.")
             return buffer, {}
-        with np.load(file, allow_pickle=False) as archive:
-            metadata = json.loads(archive[BUFFER_METADATA].item())
-            buffer_class = resolve_class(metadata["class"])
-            if not issubclass(buffer_class, ReplayBuffer):
-                raise ValueError(f"{path} names {metadata['class']!r}, which is not a replay buffer.")
-            buffer = buffer_class.__new__(buffer_class)
-            vars(buffer).update({name: from_plain(value) for name, value in metadata["attributes"].items()})
-            vars(buffer).update({name: archive[name] for name in archive.files if name != BUFFER_METADATA})
+        buffer, metadata = read_buffer_file(file, "the replay buffer file" if file is path else str(path))
     finally:
         if file is not path:
             file.close()

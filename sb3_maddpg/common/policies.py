@@ -122,6 +122,8 @@ class CentralisedCritic(nn.Module):
         reward every agent shares, instead of N critics that would all learn that same function;
         each actor still follows it with only its own action replaced. Its Q-values have one row
         (:attr:`n_value_rows`) instead of N
+    :param alive_flags: the context also holds each agent's alive flag (agents that finish early;
+        a centralised critic only: a local critic sees its own agent, whose finished rows are masked)
     """
 
     #: Whether each critic sees every agent (else only its own).
@@ -139,6 +141,7 @@ class CentralisedCritic(nn.Module):
         share_parameters: bool = False,
         branch_size: int | None = None,
         team: bool = False,
+        alive_flags: bool = False,
     ) -> None:
         super().__init__()
         if team and (branch_size is not None or not self.centralised):
@@ -151,7 +154,9 @@ class CentralisedCritic(nn.Module):
         #: The rows of Q-values and of their targets: one per agent, or the team's one.
         self.n_value_rows = 1 if team else n_agents
         id_dim = n_agents if self.share_parameters else 0
-        context_dim, action_dim = self.input_dims(feature_dim) + id_dim, self.action_dim()
+        self.alive_flags = alive_flags and self.centralised
+        flag_dim = n_agents if self.alive_flags else 0
+        context_dim, action_dim = self.input_dims(feature_dim) + flag_dim + id_dim, self.action_dim()
         members = n_critics * (1 if self.share_parameters else self.n_value_rows)
         if branch_size is None:
             self.qf: nn.Module = BatchedMLP(members, context_dim + action_dim, net_arch, 1, activation_fn)
@@ -179,15 +184,21 @@ class CentralisedCritic(nn.Module):
         """``(N, 1)``: where agent ``i``'s action starts in critic ``i``'s action input."""
         return th.arange(self.n_agents)[:, None] * self.act_dim
 
-    def context(self, features: th.Tensor, states: th.Tensor | None) -> th.Tensor:
+    def context(self, features: th.Tensor, states: th.Tensor | None, alive: th.Tensor | None = None) -> th.Tensor:
         """What each critic sees besides the actions.
 
         :param features: ``(B, N, F)``
         :param states: ``(B, state_dim)`` when the critic reads the state, else ignored
+        :param alive: ``(B, N)``, 1 for the agents in the episode: a finished agent's features are zeros
+            (and, with ``alive_flags``, its flag 0); ``None``: every agent is in it
         :return: ``(N, B, context_dim)``, the same rows for every agent (ids aside); a team critic's
             ``(1, B, context_dim)``
         """
+        if alive is not None:
+            features = features * alive.unsqueeze(-1)
         context = states if self.state_dim is not None else features.flatten(1)
+        if self.alive_flags:
+            context = th.cat([context, features.new_ones(features.shape[:2]) if alive is None else alive], dim=-1)
         context = context.unsqueeze(0).expand(self.n_value_rows, -1, -1)
         return with_agent_ids(context, self.agent_ids) if self.share_parameters else context
 
@@ -324,8 +335,9 @@ class LocalCritic(CentralisedCritic):
     def own_slots(self) -> th.Tensor:
         return th.zeros(self.n_agents, 1, dtype=th.long)
 
-    def context(self, features: th.Tensor, states: th.Tensor | None) -> th.Tensor:
+    def context(self, features: th.Tensor, states: th.Tensor | None, alive: th.Tensor | None = None) -> th.Tensor:
         """:param features: ``(B, N, F)``
+        :param alive: ignored: each critic sees its own agent, whose finished rows are left out of its loss
         :return: ``(N, B, F)``: agent ``i``'s own features (with its id when shared)"""
         context = features.transpose(0, 1)
         return with_agent_ids(context, self.agent_ids) if self.share_parameters else context

@@ -22,10 +22,10 @@ import enum
 import functools
 import importlib
 import os
-from collections.abc import Callable, Iterable, Mapping
+import types
+from collections.abc import Callable, Mapping
 from typing import Any
 
-import cloudpickle
 import numpy as np
 import torch as th
 from gymnasium import spaces
@@ -110,16 +110,24 @@ def resolve_class(name: str) -> type:
     if name in _SAFE_CLASSES:
         return _SAFE_CLASSES[name]
     module, _, qualname = name.partition(":")
-    if (module == OWN_PACKAGE or module.startswith(f"{OWN_PACKAGE}.")) and "__main__" not in module and qualname:
+    if _is_own_module(module) and qualname and "<" not in qualname:
         value: Any = importlib.import_module(module)
-        for part in qualname.split("."):
-            value = getattr(value, part, None)
-        if isinstance(value, type):
+        for part in qualname.split("."):  # own attributes only: no getattr, no module __getattr__
+            value = vars(value).get(part) if isinstance(value, (type, types.ModuleType)) else None
+        # Only a class defined where the name says: an attribute chain reaching an imported class
+        # (``sb3_maddpg.common.persistence:zipfile.ZipFile``) names another module's class.
+        if isinstance(value, type) and value.__module__ == module and value.__qualname__ == qualname:
             return value
     raise ValueError(
         f"The file names the class {name!r}, which is not on the allowlist of classes a file may name. "
         "If you trust it, call sb3_maddpg.common.safe_serialization.register_safe_class(TheClass) before loading."
     )
+
+
+def _is_own_module(module: str) -> bool:
+    """A module of this package, named in full (never its ``__main__``, which runs the command line)."""
+    parts = module.split(".")
+    return parts[0] == OWN_PACKAGE and "__main__" not in parts and all(part.isidentifier() for part in parts)
 
 
 def _is_known_class(cls: type) -> bool:
@@ -319,22 +327,19 @@ def from_plain(item: Any) -> Any:
     return _FROM_PLAIN[kind](item)
 
 
-# -- SB3's data entries ----------------------------------------------------------------------------
-def plain_forms(data: Mapping[str, Any], keys: Iterable[str]) -> dict[str, Any]:
-    """The plain forms of the entries ``keys`` of ``data`` that have one (SB3 pickles these)."""
-    forms = {}
-    for key in keys:
-        try:
-            forms[key] = to_plain(data[key])
-        except NoPlainForm:
-            continue
-    return forms
-
-
+# -- the opt-in ---------------------------------------------------------------------------------------
 def pickle_allowed(allow_pickle: bool | None) -> bool:
-    """The opt-in: ``allow_pickle`` when given, else the environment variable :data:`ALLOW_PICKLE_ENV_VAR`."""
+    """The opt-in: ``allow_pickle`` when given, else the environment variable :data:`ALLOW_PICKLE_ENV_VAR`.
+
+    :raises ValueError: for anything but ``True``, ``False`` or ``None`` (``bool("false")`` is true)
+    """
+    if allow_pickle is not None and not isinstance(allow_pickle, bool):
+        raise ValueError(
+            f"allow_pickle={allow_pickle!r} is not valid: True, False or None (None: the environment variable "
+            f"{ALLOW_PICKLE_ENV_VAR})."
+        )
     if allow_pickle is not None:
-        return bool(allow_pickle)
+        return allow_pickle
     return os.environ.get(ALLOW_PICKLE_ENV_VAR, "").strip().lower() in ("1", "true", "yes")
 
 
@@ -345,50 +350,3 @@ def opt_in_hint(loader: str) -> str:
         f"the environment variable {ALLOW_PICKLE_ENV_VAR}=1, or `sb3-maddpg ... --allow-pickle`; saving it again "
         "then writes the plain forms."
     )
-
-
-def decode_entries(
-    raw: Mapping[str, Any],
-    plain: Mapping[str, Any],
-    custom_objects: Mapping[str, Any] | None,
-    allow_pickle: bool,
-    source: str,
-    loader: str,
-) -> dict[str, Any]:
-    """SB3's ``json_to_data``, safely: each entry from ``custom_objects``, its plain form, its JSON
-    value or (opted in only) its pickle, unpickled once.
-
-    :param raw: the parsed ``data`` JSON
-    :param plain: the plain forms from :data:`MANIFEST_MEMBER` (empty for files saved before it existed)
-    :param custom_objects: SB3's replacements by key
-    :param allow_pickle: whether pickled entries without a plain form may be unpickled
-    :param source: the file, for messages
-    :param loader: the loading call, for messages (``"MADDPG.load"``)
-    :raises PickleRequiredError: when an entry needs unpickling without the opt-in
-    """
-    custom_objects = custom_objects or {}
-    data: dict[str, Any] = {}
-    needs_pickle = []
-    for key, item in raw.items():
-        if key in custom_objects:
-            data[key] = custom_objects[key]
-        elif not (isinstance(item, dict) and ":serialized:" in item):
-            data[key] = item
-        elif key in plain:
-            data[key] = from_plain(plain[key])
-        elif allow_pickle:
-            try:
-                data[key] = cloudpickle.loads(base64.b64decode(item[":serialized:"].encode()))
-            except Exception as error:
-                raise ValueError(
-                    f"{source}: the entry {key!r} cannot be unpickled ({type(error).__name__}: {error}); "
-                    f"replace it with {loader}(..., custom_objects={{{key!r}: ...}})."
-                ) from error
-        else:
-            needs_pickle.append(repr(key))
-    if needs_pickle:
-        raise PickleRequiredError(
-            f"{source} holds entries that only unpickling can rebuild: {', '.join(needs_pickle)}. "
-            f"{opt_in_hint(loader)} Or replace them with custom_objects={{name: value}}."
-        )
-    return data

@@ -25,6 +25,8 @@ from sb3_maddpg.common.schedules import make_schedule
 
 #: SB3's action noises that ``noise_type`` names.
 NOISE_TYPES = ("normal", "ornstein-uhlenbeck")
+#: The algorithms' options that are booleans (``"no"`` would be truthy).
+BOOLEAN_OPTIONS = ("sub_policy_per_team", "infer_policies")
 #: The remaining-progress values at which a schedule is evaluated when it is given.
 SCHEDULE_PROBES = tuple(np.linspace(1.0, 0.0, 21).tolist())
 
@@ -33,8 +35,16 @@ def _describe(value: Any) -> str:
     return f"{value!r} ({type(value).__name__})" if isinstance(value, bool) else repr(value)
 
 
+class InvalidSetting(ValueError):
+    """A setting the checks refuse; ``name`` is the argument (``policy_kwargs['net_arch']`` for a part of one)."""
+
+    def __init__(self, message: str, name: str) -> None:
+        super().__init__(message)
+        self.name = name
+
+
 def _fail(name: str, value: Any, expected: str) -> None:
-    raise ValueError(f"{name}={_describe(value)} is not valid: {expected}.")
+    raise InvalidSetting(f"{name}={_describe(value)} is not valid: {expected}.", name)
 
 
 def _is_integer(value: Any) -> bool:
@@ -85,11 +95,27 @@ def schedule_values(name: str, value: Any) -> list[float]:
     return values
 
 
+def check_boolean(name: str, value: Any) -> None:
+    """``value`` must be ``True`` or ``False`` (a string such as ``"no"`` is truthy, so it is refused)."""
+    if not isinstance(value, (bool, np.bool_)):
+        _fail(name, value, "True or False")
+
+
+def check_count(name: str, value: Any, minimum: int, expected: str) -> None:
+    """A whole number of at least ``minimum``: an integer, or a float that is one (``2.0`` from a YAML file);
+    ``inf``, NaN and ``1.5`` are refused."""
+    whole = isinstance(value, float) and math.isfinite(value) and value.is_integer()
+    if not (_is_integer(value) or whole) or value < minimum:
+        _fail(name, value, expected)
+
+
 def check_learning_rate(value: Any) -> None:
     """A positive learning rate, or a schedule that is finite, never negative and positive at the start.
 
     Schedules reaching 0 at the end (rl-zoo3's ``lin_<start>``) are legal.
     """
+    if isinstance(value, (bool, np.bool_)):
+        _fail("learning_rate", value, "a number or a schedule, not a boolean; use e.g. 1e-3")
     values = schedule_values("learning_rate", value)
     bad = [(p, v) for p, v in zip(SCHEDULE_PROBES, values, strict=True) if not (math.isfinite(v) and v >= 0)]
     if bad or values[0] <= 0:
@@ -214,6 +240,13 @@ def check_algorithm_arguments(arguments: Mapping[str, Any]) -> None:
     check_integer("buffer_size", a["buffer_size"], 1, "the replay buffer holds at least 1 transition (e.g. 1_000_000)")
     check_integer("learning_starts", a["learning_starts"], 0, "an integer number of env steps >= 0")
     check_integer("batch_size", a["batch_size"], 1, "each update needs at least 1 transition (e.g. 256, 1024)")
+    if a["batch_size"] > a["buffer_size"]:
+        _fail(
+            "batch_size",
+            a["batch_size"],
+            f"a batch holds at most buffer_size={a['buffer_size']} transitions (each update draws batch_size of "
+            "them): lower batch_size or raise buffer_size",
+        )
     check_number("tau", a["tau"], "the soft target update coefficient lies in (0, 1] (the paper: 0.01)", 0, 1, True)
     check_number("gamma", a["gamma"], "the discount factor lies in [0, 1] (the paper: 0.95)", 0, 1)
     check_train_freq(a["train_freq"])
@@ -255,11 +288,10 @@ def check_algorithm_options(arguments: Mapping[str, Any]) -> None:
         raise ValueError(f"gumbel_estimator / gumbel_estimator_kwargs: {error}") from None
     if a["noise_type"] not in NOISE_TYPES:
         raise ValueError(f"noise_type must be one of {NOISE_TYPES}, got {a['noise_type']!r}.")
-    n_sub_policies, policy_delay = a["n_sub_policies"], a["policy_delay"]
-    if int(n_sub_policies) != n_sub_policies or n_sub_policies < 1:
-        raise ValueError(f"n_sub_policies must be a positive integer (1: no ensemble), got {n_sub_policies!r}.")
-    if int(policy_delay) != policy_delay or policy_delay < 1:
-        raise ValueError(f"policy_delay must be a positive integer (1: no delay), got {policy_delay!r}.")
+    check_count("n_sub_policies", a["n_sub_policies"], 1, "a positive integer (1: no ensemble)")
+    check_count("policy_delay", a["policy_delay"], 1, "a positive integer (1: no delay)")
+    for name in BOOLEAN_OPTIONS:
+        check_boolean(name, a[name])
     if a["target_policy_noise"] < 0 or a["target_noise_clip"] < 0:
         raise ValueError(
             f"target_policy_noise and target_noise_clip must be >= 0, got {a['target_policy_noise']!r} and "
@@ -272,3 +304,82 @@ def check_learn_arguments(total_timesteps: Any, log_interval: Any) -> None:
     check_integer("total_timesteps", total_timesteps, 0, "an integer number of env steps >= 0")
     if log_interval is not None:
         check_integer("log_interval", log_interval, 1, "log every log_interval >= 1 episodes, or None for never")
+
+
+#: Arguments of the constructor that are not settings of the model's training (``load`` takes them apart).
+NOT_SETTINGS = ("self", "policy", "env", "device", "seed", "verbose", "tensorboard_log", "_init_setup_model")
+
+
+def constructor_settings(algorithm: type, values: Mapping[str, Any]) -> dict[str, Any]:
+    """The constructor arguments a model's attributes (a loaded file's ``data``, ``load``'s keyword
+    arguments) stand for, with the constructor's defaults for those they lack.
+
+    :param algorithm: the class (MADDPG, IDDPG, MATD3 or a subclass)
+    :param values: attribute names to values (SB3 keeps ``stats_window_size`` as ``_stats_window_size``)
+    """
+    import inspect
+
+    for cls in algorithm.__mro__:  # MATD3's __init__ passes **kwargs on: the first that names them all
+        parameters = inspect.signature(cls.__init__).parameters
+        if "buffer_size" in parameters:
+            break
+    settings = {}
+    for name, parameter in parameters.items():
+        if name in NOT_SETTINGS or parameter.kind in (parameter.VAR_POSITIONAL, parameter.VAR_KEYWORD):
+            continue
+        settings[name] = values.get(name, values.get(f"_{name}", parameter.default))
+    return settings
+
+
+def check_loaded_settings(
+    algorithm: type, data: Mapping[str, Any], overrides: Mapping[str, Any], source: str, loader: str
+) -> None:
+    """The constructor's checks on what ``load`` puts into a model: the file's values, then with
+    ``load``'s keyword arguments over them (SB3's ``load`` sets both without a check).
+
+    :param algorithm: the loading class
+    :param data: the file's entries
+    :param overrides: ``load``'s keyword arguments (rl-zoo3's ``-params`` with ``-i``)
+    :param source: the file, for messages
+    :param loader: the loading call, for messages
+    :raises ValueError: with the constructor's message (prefixed by the file when the file holds the value)
+    """
+    settings = constructor_settings(algorithm, {**data, **overrides})
+    sizes = settings["batch_size"], settings["buffer_size"]
+    if "buffer_size" in overrides and "batch_size" not in overrides and all(_is_integer(size) for size in sizes):
+        # A smaller buffer for a model that only plays (rl-zoo3's enjoy loads with buffer_size=1) is fine.
+        settings["buffer_size"] = max(sizes)
+    try:
+        check_algorithm_arguments(settings)
+    except ValueError as error:
+        name = getattr(error, "name", "").split("[")[0]
+        if name in overrides or not name:
+            check_algorithm_arguments(constructor_settings(algorithm, overrides))  # the caller's own value is bad
+            if name:
+                raise
+        raise ValueError(
+            f"{source} holds a setting that the constructor refuses: {error} Pass a good value to "
+            f"{loader}(..., name=value), or retrain."
+        ) from None
+
+
+def check_buffer_spaces(
+    observation_space: spaces.Space, action_space: spaces.Space, replay_buffer_kwargs: Mapping[str, Any], n_agents: int
+) -> None:
+    """Refuse, when the model is built, spaces and buffer options the replay buffer cannot store or the update
+    cannot read (they used to fail at the first update, after ``learning_starts``)."""
+    given = replay_buffer_kwargs.get("n_agents")
+    if given is not None and given != n_agents:
+        _fail("replay_buffer_kwargs['n_agents']", given, f"the env has {n_agents} agents: leave it out")
+    if isinstance(observation_space, spaces.Box) and not np.issubdtype(observation_space.dtype, np.floating):
+        _fail(
+            "observation_space",
+            observation_space,
+            "the joint observations are floats (JointEnv makes them float32); convert the env's observations, e.g. "
+            "with gymnasium.wrappers.DtypeObservation(env, np.float32)",
+        )
+    if isinstance(action_space, spaces.Box):
+        if not np.issubdtype(action_space.dtype, np.floating):
+            _fail("action_space", action_space, "continuous actions are floats; use MultiDiscrete for integer actions")
+        if 0 in action_space.shape:
+            _fail("action_space", action_space, "every agent needs at least one action value")

@@ -27,16 +27,18 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
-from stable_baselines3.common.monitor import Monitor, ResultsWriter
+from stable_baselines3.common.monitor import ResultsWriter
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
-from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
 from sb3_maddpg.common.buffers import BatchedInfos
+from sb3_maddpg.common.vec_env_access import WorldAttributeAccess
+from sb3_maddpg.envs.joint_agents import scalar_agents, team_indices, team_return_infos
 from sb3_maddpg.envs.joint_env import TEAM_REWARDS, load_entry_point, success_of
 from sb3_maddpg.envs.registration import BATCHED_ENV_TABLE, NAMESPACE
 
 
-class BatchedVecEnv(VecEnv):
+class BatchedVecEnv(WorldAttributeAccess, VecEnv):
     """SB3's ``VecEnv`` interface over a batched multi-agent env (see the module docstring).
 
     :param batch: the batched env
@@ -44,6 +46,10 @@ class BatchedVecEnv(VecEnv):
     :param monitor_file: where to write Monitor's CSV of every world's episodes (SB3's ``Monitor``
         naming: ``.monitor.csv`` is appended); ``None`` writes none
     :param info_keywords: info keys to copy into each episode record (Monitor's ``info_keywords``)
+    :param made_with: the id and keywords :func:`make_vec_env` made it with (a checkpoint's env state applies
+        to such an env only)
+    :param reward_team: the one team whose agents' rewards make the scalar reward, as ``JointEnv``'s
+        ``reward_team`` (competing teams); ``None``: every agent's
     """
 
     def __init__(
@@ -53,12 +59,16 @@ class BatchedVecEnv(VecEnv):
         monitor_file: str | None = None,
         info_keywords: tuple[str, ...] = (),
         made_with: dict[str, Any] | None = None,
+        reward_team: str | None = None,
     ) -> None:
         if team_reward not in TEAM_REWARDS:
             raise ValueError(f"team_reward must be one of {TEAM_REWARDS}, got {team_reward!r}.")
         self.batch, self.team_reward = batch, team_reward
         super().__init__(batch.n_envs, batch.observation_space, batch.action_space)
         self.agent_spec = batch.agent_spec
+        self.reward_team = reward_team
+        self._scalar_agents = scalar_agents(self.agent_spec.teams, reward_team)
+        self._team_indices = team_indices(self.agent_spec.teams)
         self.render_mode = batch.render_mode
         self.metadata = batch.metadata
         self._has_state = self.agent_spec.state_dim is not None
@@ -113,7 +123,7 @@ class BatchedVecEnv(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         observations, agent_rewards, terminations, truncations, metrics = self.batch.step(self._actions)
         agent_rewards = agent_rewards.astype(np.float32)
-        team = agent_rewards.sum(axis=1) if self.team_reward == "sum" else agent_rewards.mean(axis=1)
+        team = self._scalar(agent_rewards)
         if not np.isfinite(team).all():
             world, agent = np.argwhere(~np.isfinite(agent_rewards))[0]
             raise ValueError(
@@ -163,11 +173,16 @@ class BatchedVecEnv(VecEnv):
             self._store_reset_infos(ended)
         return observations, team, dones, infos
 
+    def _scalar(self, agent_values: np.ndarray) -> np.ndarray:
+        """``(worlds,)``: the mean (or sum) of ``(worlds, N)`` over every agent, or over ``reward_team``'s."""
+        scored = agent_values if self._scalar_agents is None else agent_values[:, self._scalar_agents]
+        return scored.sum(axis=1) if self.team_reward == "sum" else scored.mean(axis=1)
+
     def _end_episodes(self, ended: np.ndarray, observations: np.ndarray, infos: list[dict[str, Any]]) -> None:
         """Monitor's work for the worlds whose episode ended: the records, and the CSV rows."""
         elapsed = round(time.time() - self._t_start, 6)
         returns = self._returns[ended].astype(np.float32)
-        team_returns = returns.sum(axis=1) if self.team_reward == "sum" else returns.mean(axis=1)
+        team_returns = self._scalar(returns)
         for row, i in enumerate(ended.tolist()):
             info = infos[i]
             if self.success_metric is not None:
@@ -176,6 +191,7 @@ class BatchedVecEnv(VecEnv):
             for key in self.info_keywords:
                 episode[key] = info[key]
             info["agent_episode_returns"] = returns[row]
+            info.update(team_return_infos(returns[row], self._team_indices, self.team_reward))
             info["episode"] = episode
             info["terminal_observation"] = observations[i].copy()
             if self._results_writer is not None:
@@ -191,26 +207,6 @@ class BatchedVecEnv(VecEnv):
 
     def render(self, mode: str | None = None) -> np.ndarray | None:
         return self.batch.render(0)
-
-    # -- per-world attribute access: the batch's own attributes first, then each world env's -------
-    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        if hasattr(self.batch, attr_name):
-            return [getattr(self.batch, attr_name) for _ in self._get_indices(indices)]
-        return [getattr(self.batch.worlds[i], attr_name) for i in self._get_indices(indices)]
-
-    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        for i in self._get_indices(indices):
-            setattr(self.batch.worlds[i], attr_name, value)
-
-    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
-        return [
-            getattr(self.batch.worlds[i], method_name)(*method_args, **method_kwargs)
-            for i in self._get_indices(indices)
-        ]
-
-    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
-        # Each info carries Monitor's "episode" record, so code that asks for a Monitor gets what it needs.
-        return [issubclass(Monitor, wrapper_class) for _ in self._get_indices(indices)]
 
 
 def batched_env_factory(env_id: Any, env_kwargs: dict[str, Any] | None = None) -> Callable[..., Any] | None:
@@ -228,8 +224,10 @@ def batched_env_factory(env_id: Any, env_kwargs: dict[str, Any] | None = None) -
     factory = load_entry_point(factory_path)
     check = getattr(factory, "check_options", None)
     if check is not None:
+        # reward_team is the VecEnv's, not the batch's (BatchedVecEnv scores the team's agents).
+        options = {key: value for key, value in (env_kwargs or {}).items() if key != "reward_team"}
         try:
-            check({**defaults, **(env_kwargs or {})})
+            check({**defaults, **options})
         except ValueError:
             return None
     return functools.partial(factory, **defaults)
@@ -247,7 +245,9 @@ def _batched_vec_env(
     """The batched form of :func:`make_vec_env`: one Monitor file, world ``i`` seeded ``seed + start_index + i``."""
     monitor_file = None if monitor_dir is None else os.path.join(monitor_dir, str(start_index))
     info_keywords = tuple((monitor_kwargs or {}).get("info_keywords", ()))
-    vec_env = BatchedVecEnv(batch, team_reward, monitor_file, info_keywords, made_with)
+    # reward_team is the VecEnv's (which agents the scalar reward follows), as JointEnv's for single envs.
+    reward_team = made_with["env_kwargs"].get("reward_team")
+    vec_env = BatchedVecEnv(batch, team_reward, monitor_file, info_keywords, made_with, reward_team)
     if seed is not None:
         vec_env.seed(seed + start_index)
     return vec_env
@@ -294,8 +294,8 @@ def make_vec_env(
     batchable = wrapper_class is None and vec_env_cls in (None, DummyVecEnv)
     factory = batched_env_factory(env_id, env_kwargs) if batchable else None
     if factory is not None:
-        batch = factory(n_envs=n_envs, **env_kwargs)
-        made_with = {"env_id": env_id, "env_kwargs": env_kwargs}
+        made_with = {"env_id": env_id, "env_kwargs": dict(env_kwargs)}
+        batch = factory(n_envs=n_envs, **{key: value for key, value in env_kwargs.items() if key != "reward_team"})
         return _batched_vec_env(batch, team_reward, seed, start_index, monitor_dir, monitor_kwargs, made_with)
     if isinstance(env_id, str):
         env_kwargs["team_reward"] = team_reward

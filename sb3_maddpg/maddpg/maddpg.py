@@ -16,15 +16,23 @@ from torch import nn
 from sb3_maddpg.common import validation
 from sb3_maddpg.common.batched import clip_grad_norm_per_member
 from sb3_maddpg.common.ensembles import sub_policy_mean
+from sb3_maddpg.common.finished_agents import (
+    alive_after,
+    as_mean_weights,
+    mask_actions,
+    masked_mean,
+    value_row_weights,
+)
 from sb3_maddpg.common.off_policy_algorithm import MultiAgentOffPolicyAlgorithm
 from sb3_maddpg.common.schedules import make_schedule
 from sb3_maddpg.envs.joint_env import AgentSpec
+from sb3_maddpg.maddpg.logging import LossRecording
 from sb3_maddpg.maddpg.policies import MADDPGPolicy
 
 SelfMADDPG = TypeVar("SelfMADDPG", bound="MADDPG")
 
 
-class MADDPG(MultiAgentOffPolicyAlgorithm):
+class MADDPG(LossRecording, MultiAgentOffPolicyAlgorithm):
     """Multi-Agent DDPG: decentralised actors, centralised critics (Lowe et al., 2017).
 
     Paper: https://arxiv.org/abs/1706.02275. Each agent ``i`` has an actor ``mu_i(o_i)`` and a
@@ -220,8 +228,9 @@ class MADDPG(MultiAgentOffPolicyAlgorithm):
             self._n_updates += 1
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env, team=False)
             features, next_features = policy.features(data.observations), policy.features(data.next_observations)
-            context = self.critic.context(features.detach(), data.states)
-            actions = policy.buffer_actions(data.actions)  # (B, N, A)
+            alive = data.agent_alive  # (B, N) once an agent finished early (common/finished_agents), else None
+            context = self.critic.context(features.detach(), data.states, alive)
+            actions = mask_actions(policy.buffer_actions(data.actions), alive)  # (B, N, A)
             sub_policies = data.sub_policies  # ensembles: (B, N) the sub-policy each agent acted with, else None
 
             # Inferred policies: agent i fits mu_hat_i^j to agent j's actions, for every pair i != j:
@@ -229,7 +238,8 @@ class MADDPG(MultiAgentOffPolicyAlgorithm):
             if self.infer_policies:
                 inferred = policy.inferred(features.detach())
                 log_prob, entropy = policy.inferred.log_prob_and_entropy(inferred, actions)
-                inference_loss = -(log_prob + self.inference_entropy_weight * entropy).mean(dim=1)  # one per pair
+                pair_weights = None if alive is None else alive.T[policy.inferred.pair_others]  # j's real actions
+                inference_loss = -masked_mean(log_prob + self.inference_entropy_weight * entropy, pair_weights)
                 self._gradient_step(policy.inferred, inference_loss)
 
             # Critics: y_i = r_i + gamma * (1 - d_i) * Q'_i(x', mu'_1(o'_1), ..., mu'_N(o'_N));
@@ -244,16 +254,18 @@ class MADDPG(MultiAgentOffPolicyAlgorithm):
                     next_actions = policy.mask_actions(
                         (next_actions + noise).clamp(-1.0, 1.0), policy.act_mask[:, None]
                     )
-                next_actions = next_actions.transpose(0, 1)
+                next_alive = None if alive is None else alive_after(alive, data.agent_dones)
+                next_actions = mask_actions(next_actions.transpose(0, 1), next_alive)
                 if self.infer_policies:
                     next_actions = policy.inferred_target.joint_actions(next_features, next_actions, **gumbel)
-                next_context = self.critic_target.context(next_features, data.next_states)
+                next_context = self.critic_target.context(next_features, data.next_states, next_alive)
                 next_q = self.critic_target(next_context, next_actions).min(dim=0).values
                 # a team critic (team_critic=True) has one row, the team's: the reward every agent shares
                 rewards, dones = (self.critic.value_rows(rows.T) for rows in (data.agent_rewards, data.agent_dones))
                 target_q = rewards + (1.0 - dones) * self.gamma * next_q
             q = self.critic(context, actions)  # (n_critics, N, B), a team critic's (n_critics, 1, B)
-            critic_loss = (q - target_q).pow(2).mean(dim=2)  # one loss per critic and agent (or team)
+            weights = None if alive is None else value_row_weights(alive, self.critic.n_value_rows)
+            critic_loss = masked_mean((q - target_q).pow(2), weights)  # one per critic and agent (or team)
             self._gradient_step(self.critic, critic_loss)
             critic_losses.append(critic_loss.detach())
             if self._n_updates % self.policy_delay != 0:
@@ -265,9 +277,9 @@ class MADDPG(MultiAgentOffPolicyAlgorithm):
             outputs = self.actor(features, sub_policies)
             own_actions = policy.differentiable_actions(outputs, **gumbel)
             actor_q = self.critic.q1_forward(context, actions, own_actions)  # no critic weight gradients
-            actor_loss = sub_policy_mean(
-                -actor_q + self.actor_reg * policy.output_l2(outputs), sub_policies, self.n_sub_policies
-            )
+            actor_rows = -actor_q + self.actor_reg * policy.output_l2(outputs)  # (N, B); finished rows weigh 0
+            actor_rows = actor_rows if alive is None else actor_rows * as_mean_weights(alive.T)
+            actor_loss = sub_policy_mean(actor_rows, sub_policies, self.n_sub_policies)
             self._gradient_step(self.actor, actor_loss)
 
             # Polyak: theta' <- tau * theta + (1 - tau) * theta', for critics, actors (and inferred policies) at once
@@ -295,24 +307,6 @@ class MADDPG(MultiAgentOffPolicyAlgorithm):
 
     def _optimizers(self) -> list[th.optim.Optimizer]:
         return [network.optimizer for network in self.policy.online_networks]
-
-    # -- logging --------------------------------------------------------------------------------
-    def _record_losses(self, critic_losses: th.Tensor, actor_losses: th.Tensor | None) -> None:
-        """Per-agent losses (a critic loss is the mean over the agent's critics); no actor loss when
-        ``policy_delay`` skipped every actor update of this call."""
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self._record_per_agent("train/critic_loss", critic_losses.mean(), critic_losses)
-        if actor_losses is not None:
-            self._record_per_agent("train/actor_loss", actor_losses.mean(), actor_losses)
-        if not self.policy.gaussian_exploration:
-            self.logger.record("train/temperature", self.temperature)
-
-    def _record_inference(self, losses: th.Tensor, errors: th.Tensor) -> None:
-        """The inferred-policy fit: its loss, and its distance to the true policies, per observing agent."""
-        error_name = "inference_kl" if self.agent_spec.discrete else "inference_action_error"
-        self.logger.record("train/inference_loss", losses.mean().item())
-        per_observer = errors.view(self.agent_spec.n_agents, -1).mean(dim=1)  # pairs are observer-major
-        self._record_per_agent(f"train/{error_name}", errors.mean(), per_observer)
 
     def _on_step(self) -> None:
         self.temperature = self.temperature_schedule(self._current_progress_remaining)

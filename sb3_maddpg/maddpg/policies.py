@@ -283,6 +283,7 @@ class MADDPGPolicy(BasePolicy):
             share_parameters=self.share_parameters,
             branch_size=self.critic_branch_size,
             team=self.team_critic,
+            alive_flags=self.agent_spec.alive_flags,
         )
 
     def make_inferred(self, net_arch: list[int]) -> InferredPolicies:

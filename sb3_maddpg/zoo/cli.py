@@ -226,22 +226,12 @@ def _algo_of(argv: Sequence[str]) -> str:
     return _option_value(argv, "--algo") or DEFAULT_ALGO
 
 
-def find_resume_checkpoint(argv: Sequence[str], given: str | None) -> pathlib.Path:
-    """The checkpoint ``--resume`` continues from: ``given``, or the newest resumable one of the
-    ``-f`` folder's ``<algo>/<env>_*`` runs."""
-    from sb3_maddpg.common.checkpoints import latest_checkpoint
+def find_resume_checkpoint(argv: list[str], given: str | None) -> pathlib.Path:
+    """The checkpoint ``--resume`` continues (:func:`sb3_maddpg.zoo.cli_checks.choose_resume_checkpoint`)."""
+    from sb3_maddpg.zoo.cli_checks import choose_resume_checkpoint
 
-    if given is not None:
-        path = pathlib.Path(given)
-        return latest_checkpoint(path) if path.is_dir() else path
-    env_id = _option_value(argv, "--env")
-    if env_id is None:
-        raise SystemExit("sb3-maddpg: --resume needs --env (to find the run) or a checkpoint: --resume PATH.")
-    folder = pathlib.Path(_option_value(argv, "-f", "--log-folder") or DEFAULT_LOG_FOLDER) / _algo_of(argv)
-    try:
-        return latest_checkpoint(folder, f"{dashed_env_name(env_id)}_*/*_steps.zip")
-    except FileNotFoundError as error:
-        raise SystemExit(f"sb3-maddpg: --resume: {error}") from None
+    folder = _option_value(argv, "-f", "--log-folder") or DEFAULT_LOG_FOLDER
+    return choose_resume_checkpoint(argv, given, _algo_of(argv), folder, _option_value(argv, "--env"))
 
 
 def _prepare_resume(argv: list[str]) -> pathlib.Path | None:
@@ -341,8 +331,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     if command not in COMMANDS:
         raise SystemExit(f"sb3-maddpg: unknown command {command!r}; choose one of {', '.join(COMMANDS)}.")
     require_zoo_extra(command)
+    from sb3_maddpg.zoo.cli_checks import check_command_line
+
+    check_command_line(command, args)
 
     import sb3_maddpg  # noqa: F401  (registers the env ids, here and in forkserver workers)
+    from sb3_maddpg.zoo.gym_packages import import_gym_packages
     from sb3_maddpg.zoo.registration import register
 
     _set_threads()
@@ -350,6 +344,7 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     save_figure = checkpoint = None
     allow_pickle = command in ("train", "enjoy", "record_video") and _pop_flag(args, "--allow-pickle")
+    args = import_gym_packages(command, args)  # record_video and the plots: rl-zoo3 lacks the option there
     if command == "train":
         checkpoint = _prepare_resume(args)
         args = _prepare_train(args)

@@ -29,6 +29,7 @@ from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_maddpg.common.checkpoints import ResumableCheckpointCallback, learn_to, resume
+from sb3_maddpg.common.env_wrapping import check_single_agent_algorithm
 from sb3_maddpg.common.normalization import plain_path, write_vec_normalize
 from sb3_maddpg.zoo.registration import ZOO_ALGOS
 
@@ -63,6 +64,16 @@ class ExperimentManager(exp_manager.ExperimentManager):
             others = {key: value for key, value in hyperparams.items() if key != "learning_rate"}
             return {**super()._preprocess_schedules(others), "learning_rate": rate}
         return super()._preprocess_schedules(hyperparams)
+
+    def create_envs(self, n_envs: int, eval_env: bool = False, no_log: bool = False) -> VecEnv:
+        """rl-zoo3's envs, the eval env with the YAML's ``env_kwargs`` as the training env's (``reward_team``);
+        a joint env for a single-agent algorithm (``--algo td3``) is refused, naming ours."""
+        if eval_env and self._eval_env_kwargs_args is None:
+            # rl-zoo3 means the YAML's env_kwargs for the eval env too, but keeps the (empty) command line's.
+            self.eval_env_kwargs = self.env_kwargs
+        env = super().create_envs(n_envs, eval_env=eval_env, no_log=no_log)
+        check_single_agent_algorithm(self.algo, env)
+        return env
 
     def create_callbacks(self) -> None:
         super().create_callbacks()

@@ -59,6 +59,12 @@ def _assert_info_equal(info: dict, expected: dict) -> None:
             assert info[key].keys() == value.keys()
             for name, number in value.items():
                 assert info[key][name] == pytest.approx(number, abs=VALUE_TOL), name
+        elif key == "team_episode_returns":  # {team: return}, summed as the episode's return is
+            assert info[key].keys() == value.keys()
+            for team, total in value.items():
+                assert info[key][team] == pytest.approx(total, rel=1e-6, abs=VALUE_TOL), team
+        elif key.startswith("team_return/"):
+            assert info[key] == pytest.approx(value, rel=1e-6, abs=VALUE_TOL), key
         else:
             np.testing.assert_allclose(np.asarray(info[key], float), np.asarray(value, float), atol=VALUE_TOL)
 

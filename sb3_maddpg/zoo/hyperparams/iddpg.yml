@@ -53,21 +53,26 @@ batched:
 
 # MPE scenarios of the paper: more frequent, smaller updates than the paper's, which learn
 # in a shorter budget (the settings of examples/speaker_listener.py).
-sb3_maddpg/SimplePush-v0: &mpe
-  n_timesteps: !!float 1e6
-  policy: MlpPolicy
-  learning_rate: !!float 1e-3
-  gamma: 0.95
-  tau: 0.01
-  batch_size: 256
-  buffer_size: 1000000
-  learning_starts: 1000
-  train_freq: 4
-  gradient_steps: 1
-  exploration_noise: 0.1
-  max_grad_norm: 0.5
-  actor_reg: !!float 1e-3
-  policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.ReLU)"
+sb3_maddpg/SimplePush-v0:
+  <<: &mpe
+    n_timesteps: !!float 1e6
+    policy: MlpPolicy
+    learning_rate: !!float 1e-3
+    gamma: 0.95
+    tau: 0.01
+    batch_size: 256
+    buffer_size: 1000000
+    learning_starts: 1000
+    train_freq: 4
+    gradient_steps: 1
+    exploration_noise: 0.1
+    max_grad_norm: 0.5
+    actor_reg: !!float 1e-3
+    policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.ReLU)"
+  # The scalar reward (Monitor, EvalCallback's best model) follows the good agent's (minus its distance to
+  # the goal; the adversary's task is the opposite), not the mean of the two.
+  env_kwargs:
+    reward_team: agent
 
 sb3_maddpg/SimpleSpeakerListener-v0:
   <<: *mpe
@@ -83,15 +88,27 @@ sb3_maddpg/SimpleAdversary-v0:
   <<: *mpe
   # info["is_success"] at episode end (the paper's success): in the monitor files for `plot_train -y success`.
   monitor_kwargs: "dict(info_keywords=('is_success',))"
+  # The scalar reward (Monitor, EvalCallback's best model) follows the good agents', the team whose success
+  # is the env's (good_success), not the mean with the adversary's opposite reward.
+  env_kwargs:
+    reward_team: agent
 
 sb3_maddpg/SimpleTag-v0:
   <<: *mpe
   policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU)"
+  # The scalar reward (Monitor, EvalCallback's best model) follows the predators' (+10 per touch, the
+  # paper's predator-prey score), not the mean with the prey's opposite reward.
+  env_kwargs:
+    reward_team: adversary
 
 sb3_maddpg/SimpleCrypto-v0:
   <<: *mpe
   # info["is_success"] at episode end (the paper's success): in the monitor files for `plot_train -y success`.
   monitor_kwargs: "dict(info_keywords=('is_success',))"
+  # The scalar reward (Monitor, EvalCallback's best model) follows Bob's (Alice shares it), the team whose
+  # success is the env's (bob_correct), not the mean with Eve's opposite reward.
+  env_kwargs:
+    reward_team: bob
 
 # Collaborative drawing with Nataraj and Pai's 20 agents, the settings of `examples/drawing.py --credit
 # difference` (docs/results.rst: 1,000 episodes beat random agents on every task metric). Each agent
