@@ -35,6 +35,7 @@ from __future__ import annotations
 import argparse
 import csv
 import pathlib
+import textwrap
 import time
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -320,6 +321,15 @@ def write_csv(path: pathlib.Path, rows: list[dict]) -> None:
         writer.writerows(rows)
 
 
+#: Characters of a title line that fit the 6-inch plots at matplotlib's default title size.
+TITLE_WIDTH = 55
+
+
+def wrap_title(title: str, width: int = TITLE_WIDTH) -> str:
+    """``title`` with each line broken at spaces to ``width`` characters, so no line is cut at the image's edge."""
+    return "\n".join(textwrap.fill(line, width, break_on_hyphens=False) for line in title.split("\n"))
+
+
 def plot(curves: list[dict], random: dict, metric: str, title: str, path: pathlib.Path) -> None:
     fig, ax = plt.subplots(figsize=(6, 4))
     for algo in dict.fromkeys(r["algo"] for r in curves):
@@ -330,7 +340,7 @@ def plot(curves: list[dict], random: dict, metric: str, title: str, path: pathli
         ax.fill_between(steps, values.min(1), values.max(1), alpha=0.2)
     if metric in random:
         ax.axhline(random[metric], color="grey", ls="--", label="random")
-    ax.set(xlabel="env steps", ylabel=metric, title=title)
+    ax.set(xlabel="env steps", ylabel=metric, title=wrap_title(title))
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
