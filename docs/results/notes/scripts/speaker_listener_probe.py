@@ -14,7 +14,7 @@ For evaluation episodes of a model saved by ``reproduce.py`` (``maddpg_seed0.zip
 - the final metrics of ``reproduce.py``'s 100 evaluation episodes (the same start states),
   ``target_nearest`` among them: whether the listener went where the message said.
 
-    python benchmarks/speaker_listener_probe.py results/reproduce/speaker_listener/maddpg_seed0.zip
+    python docs/results/notes/scripts/speaker_listener_probe.py results/reproduce/speaker_listener/maddpg_seed0.zip
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ rounds trains every model for ``--steps`` vector steps, one model after another,
 figures are per vector step: the median and range over the rounds, and each configuration's ratio
 to the first one's in the same round (median and range), so that the machine's drift cancels out.
 
-    python benchmarks/speaker_listener_update_cost.py --threads 2 --n-envs 64 --norm-obs \\
+    python docs/results/notes/scripts/speaker_listener_update_cost.py --threads 2 --n-envs 64 --norm-obs \\
         twins='{"policy_kwargs": {"n_critics": 2}}' one_critic='{"policy_kwargs": {"n_critics": 1}}'
 
 MADDPG's YAML entry for the id (``maddpg.yml``: batches of 1024, one update per vector step, delay
@@ -24,7 +24,7 @@ import time
 
 import torch as th
 import yaml
-from speaker_listener_sweep import ENV_ID, build_model, merge_settings  # the sibling script: benchmarks/ is on sys.path
+from speaker_listener_sweep import ENV_ID, build_model, merge_settings  # the sibling script: its folder is on sys.path
 
 from sb3_maddpg.zoo.registration import hyperparams_file, yaml_namespace
 

@@ -9,12 +9,13 @@ seconds and the gradient steps so far. ``--n-envs`` trains on that many batched 
 under SB3's ``VecNormalize`` (observations only; the reports act with its statistics); tuning
 runs report on other episodes than the final evaluations (``--episode-seed 100000``).
 
-    python benchmarks/speaker_listener_sweep.py fast 160000 '{}'
-    python benchmarks/speaker_listener_sweep.py td3 160000 \\
+    python docs/results/notes/scripts/speaker_listener_sweep.py fast 160000 '{}'
+    python docs/results/notes/scripts/speaker_listener_sweep.py td3 160000 \\
         '{"policy_kwargs": {"n_critics": 2}, "target_policy_noise": 0.2, "policy_delay": 2}'
-    python benchmarks/speaker_listener_sweep.py paper_simplex 625000 \
+    python docs/results/notes/scripts/speaker_listener_sweep.py paper_simplex 625000 \
         '{"policy_kwargs": {"simplex_actions": true}}' --preset paper
-    python benchmarks/speaker_listener_sweep.py n32 832000 --n-envs 32 --seed 100 --episode-seed 100000 \
+    python docs/results/notes/scripts/speaker_listener_sweep.py n32 832000 --n-envs 32 --seed 100 \
+        --episode-seed 100000 \
         '{"batch_size": 1024, "train_freq": 1, "policy_delay": 2, "learning_rate": "lin_1e-3_1e-4",
           "policy_kwargs": {"net_arch": [128, 128], "n_critics": 2, "simplex_actions": true}}'
 """

@@ -13,7 +13,7 @@ Loads a MADDPG model of ``sb3_maddpg/SimpleSpeakerListener-v0`` (with simplex ac
   along x changes sign, with its own velocity and the target's y offset set to zero and the other
   inputs those of the episode's last step: a set-point error of the actor, where 0 would be exact.
 
-    python benchmarks/listener_endgame.py MODEL.zip [--episodes 200] [--episode-seed 100000]
+    python docs/results/notes/scripts/listener_endgame.py MODEL.zip [--episodes 200] [--episode-seed 100000]
 
 ``MODEL.zip`` is, for example, the final model of a ``benchmarks/time_to_headline.py`` run.
 """

@@ -1,0 +1,257 @@
+"""The benchmark's tools (issue 32): the grid runner, its statistics and the results pages' tables.
+
+The smoke grid (MADDPG and IDDPG on cooperative navigation, two seeds, 200 steps, 5 evaluation
+episodes) runs ``benchmarks/benchmark.py`` as a user would, then again to check that finished runs
+are skipped and half-written ones redone; the statistics and the pages run on small tables whose
+values can be checked by hand.
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import benchmark  # noqa: E402
+import benchmark_stats  # noqa: E402
+import results_pages  # noqa: E402
+
+ENV_ID = "sb3_maddpg/SimpleSpread-v0"
+SMOKE = ["--algos", "maddpg", "iddpg", "--envs", ENV_ID, "--seeds", "0", "1", "-n", "200", "--episodes", "5"]
+SMOKE += ["--params", "learning_starts:100", "--curve-points", "4", "--jobs", "1", "--matmul-blocks", "2"]
+
+
+def run_benchmark(out: pathlib.Path) -> str:
+    """``benchmark.py`` on the smoke grid in its own process: its output (it must succeed)."""
+    command = [sys.executable, str(ROOT / "benchmarks" / "benchmark.py"), *SMOKE, "--out", str(out)]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    return done.stdout
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    out = tmp_path_factory.mktemp("benchmark")
+    return out, run_benchmark(out)
+
+
+def run_folder(out: pathlib.Path, algo: str, seed: int) -> pathlib.Path:
+    return out / "runs" / algo / "sb3_maddpg-SimpleSpread-v0" / f"seed{seed}"
+
+
+def test_the_smoke_grid_writes_one_row_per_run_and_metric(smoke):
+    out, output = smoke
+    table = pd.read_csv(out / "benchmark.csv")
+    assert list(table.columns) == [*benchmark.COLUMNS, "episodes"]
+    runs = table.groupby(["algorithm", "seed"]).metric.apply(frozenset)
+    assert sorted(runs.index) == [("iddpg", 0), ("iddpg", 1), ("maddpg", 0), ("maddpg", 1), ("random", 0)]
+    assert len(set(runs)) == 1 and {"return", "landmark_distance_mean", "collisions"} <= next(iter(runs))
+    assert len(table) == 5 * len(next(iter(runs)))
+    trained = table[table.algorithm != "random"]
+    assert (trained.steps == 200).all() and (trained.updates > 0).all(), "the budget override and -params apply"
+    assert (trained.wall_s > 0).all() and (trained.cpu_s > 0).all() and (table.matmul_gflops > 0).all()
+    assert (table[table.algorithm == "random"].steps == 0).all() and (table.episodes == 5).all()
+    assert table.groupby("algorithm").value.apply(lambda v: v.notna().all()).all()
+    progress = [line for line in output.splitlines() if line.startswith("[")]
+    assert len(progress) == 5 and all("/5] " in line and "return=" in line for line in progress), output
+    curves = pd.read_csv(out / "curves.csv")
+    assert list(curves.columns) == benchmark.CURVE_COLUMNS
+    assert set(curves.groupby(["algorithm", "seed"]).groups) == {
+        ("iddpg", 0),
+        ("iddpg", 1),
+        ("maddpg", 0),
+        ("maddpg", 1),
+    }
+    assert set(curves.source) == {"monitor"} and "return" in set(curves.metric) and curves.steps.max() <= 200
+
+
+def test_a_second_invocation_skips_finished_runs(smoke, capsys):
+    out, _ = smoke
+    results = sorted(out.glob("runs/*/*/seed*/result.json"))
+    stamps = {path: path.stat().st_mtime_ns for path in results}
+    assert len(results) == 5 and benchmark.main([*SMOKE, "--out", str(out)]) == 0
+    assert "5 of 5 runs finished before; 0 to run" in capsys.readouterr().out
+    assert {path: path.stat().st_mtime_ns for path in results} == stamps
+
+
+def test_only_a_complete_result_counts_as_finished(tmp_path, capsys):
+    run, settings = benchmark.Run("maddpg", ENV_ID, 3), {"n_timesteps": 200}
+    assert not benchmark.finished(run, tmp_path, settings)
+    run.folder(tmp_path).mkdir(parents=True)
+    (run.folder(tmp_path) / ".result.json.123.tmp").write_text("{}")  # a write the kill cut short
+    assert not benchmark.finished(run, tmp_path, settings)
+    (run.folder(tmp_path) / "result.json").write_text('{"settings": {"n_timesteps"')
+    assert not benchmark.finished(run, tmp_path, settings)
+    assert "is not a complete result" in capsys.readouterr().out
+    (run.folder(tmp_path) / "result.json").write_text(json.dumps({"settings": settings}))
+    assert benchmark.finished(run, tmp_path, settings)
+
+
+@pytest.mark.slow  # trains one run again and evaluates two: about 20 s
+def test_a_half_written_run_is_redone(smoke):
+    out, _ = smoke
+    before = pd.read_csv(out / "benchmark.csv")
+    # Killed in training: no train.json, whatever else is there. Killed in evaluation: train.json and a
+    # result.json cut short (as a non-atomic copy would leave it).
+    killed_in_training, killed_in_evaluation = run_folder(out, "iddpg", 1), run_folder(out, "maddpg", 1)
+    (killed_in_training / "result.json").unlink()
+    (killed_in_training / "train.json").unlink()
+    (killed_in_evaluation / "result.json").write_text('{"algorithm": "maddpg", ')
+    trained_at = (killed_in_evaluation / "train.json").stat().st_mtime_ns
+    log_at = (killed_in_training / "train.log").stat().st_mtime_ns
+    output = run_benchmark(out)
+    assert "3 of 5 runs finished before; 2 to run" in output and "not a complete result" in output
+    assert (killed_in_training / "train.log").stat().st_mtime_ns != log_at, "trained again"
+    assert (killed_in_evaluation / "train.json").stat().st_mtime_ns == trained_at, "evaluated only"
+    assert json.loads((killed_in_evaluation / "result.json").read_text())["seed"] == 1
+    # Same seed, same result: the redone runs give the rows they gave before (the times and the machine's
+    # speed are those of the new attempt).
+    measured = ["wall_s", "cpu_s", "matmul_gflops"]
+    after = pd.read_csv(out / "benchmark.csv")
+    pd.testing.assert_frame_equal(after.drop(columns=measured), before.drop(columns=measured))
+
+
+def test_a_finished_run_with_other_settings_stops_the_benchmark(smoke):
+    out, _ = smoke
+    other = [*SMOKE[: SMOKE.index("-n") + 1], "300", *SMOKE[SMOKE.index("-n") + 2 :], "--out", str(out)]
+    with pytest.raises(SystemExit, match=r"was made with the settings .*'n_timesteps': 200.*delete .*seed0"):
+        benchmark.main(other)
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        (["--algos", "ddpg"], r"Unknown --algos \['ddpg'\]: choose from \['iddpg', 'maddpg', 'matd3'\]"),
+        (["--envs", "SimpleSpread-v0"], r"Unregistered --envs \['SimpleSpread-v0'\]"),
+        (["--seeds", "0", "--episode-seed", "1"], r"reach the held-out episodes .* raise --episode-seed"),
+    ],
+)
+def test_a_bad_grid_is_refused_before_any_run(tmp_path, options, message):
+    with pytest.raises(SystemExit, match=message):
+        benchmark.main(["--envs", ENV_ID, *options, "--out", str(tmp_path)])
+    assert not (tmp_path / "runs").exists()
+
+
+def synthetic_table() -> pd.DataFrame:
+    """Four seeds of MADDPG (1, 2, 3, 100), IDDPG (0, 0, 0, 5) and MATD3 (MADDPG's values) on a higher-is-better
+    metric, a lower-is-better one and one without a direction, and one random run."""
+    values = {"maddpg": [1, 2, 3, 100], "iddpg": [0, 0, 0, 5], "matd3": [1, 2, 3, 100], "random": [7]}
+    rows = [
+        {"algorithm": algo, "env_id": ENV_ID, "seed": seed, "metric": metric, "value": float(value)}
+        for algo, seeds in values.items()
+        for seed, value in enumerate(seeds)
+        for metric in ("return", "landmark_distance_mean", "return/agent")
+    ]
+    return pd.DataFrame(rows)
+
+
+def statistic(summary: pd.DataFrame, algorithm: str, metric: str, name: str) -> pd.Series:
+    row = summary[(summary.algorithm == algorithm) & (summary.metric == metric) & (summary.statistic == name)]
+    assert len(row) == 1, (algorithm, metric, name)
+    return row.iloc[0]
+
+
+def test_the_statistics_of_a_small_table_by_hand():
+    summary = benchmark_stats.summarise(synthetic_table(), reps=300, seed=0)
+    # IQM of 1, 2, 3, 100: the middle two runs, (2 + 3) / 2; the mean is pulled up by the outlier.
+    iqm, mean = statistic(summary, "maddpg", "return", "iqm"), statistic(summary, "maddpg", "return", "mean")
+    assert iqm.value == pytest.approx(2.5) and mean.value == pytest.approx(26.5) and iqm.runs == 4
+    assert iqm.low <= iqm.value <= iqm.high and iqm.low >= 1 and iqm.high <= 100
+    # P(MADDPG > IDDPG): of the 16 pairs, 1, 2 and 3 beat the three zeros and 100 beats all four: 13 / 16.
+    higher = statistic(summary, "maddpg", "return", "probability_of_improvement_over_iddpg")
+    assert higher.value == pytest.approx(13 / 16) and higher.low <= higher.value <= higher.high
+    # A distance is better lower: only 1, 2 and 3 against the 5 are improvements, 3 / 16.
+    lower = statistic(summary, "maddpg", "landmark_distance_mean", "probability_of_improvement_over_iddpg")
+    assert lower.value == pytest.approx(3 / 16) and lower.better == "lower"
+    assert statistic(summary, "maddpg", "return", "probability_of_improvement_over_matd3").value == 0.5
+    random = statistic(summary, "random", "return", "iqm")
+    assert random.value == 7 and np.isnan(random.low) and random.runs == 1
+    no_direction = summary[summary.metric == "return/agent"]
+    assert set(no_direction.better) == {"none"} and not no_direction.statistic.str.startswith("prob").any()
+    pd.testing.assert_frame_equal(summary, benchmark_stats.summarise(synthetic_table(), reps=300, seed=0))
+
+
+def test_the_statistics_script_writes_the_summary_and_figures(tmp_path):
+    synthetic_table().to_csv(tmp_path / "benchmark.csv", index=False)
+    curves = [
+        {"algorithm": algo, "env_id": ENV_ID, "seed": seed, "source": "monitor", "steps": step, "metric": "return"}
+        | {"value": float(seed + step / 100 + (algo == "maddpg"))}
+        for algo in ("maddpg", "iddpg")
+        for seed in range(3)
+        for step in (100, 200, 300)
+    ]
+    pd.DataFrame(curves).to_csv(tmp_path / "curves.csv", index=False)
+    benchmark_stats.main([str(tmp_path / "benchmark.csv"), "--reps", "100"])
+    summary = pd.read_csv(tmp_path / "stats" / "summary.csv")
+    assert list(summary.columns) == benchmark_stats.SUMMARY_COLUMNS
+    for kind in ("profiles", "curves"):
+        assert (tmp_path / "stats" / f"sb3_maddpg-SimpleSpread-v0_{kind}.png").stat().st_size > 10_000
+    (tmp_path / "bad.csv").write_text("algorithm,value\nmaddpg,1\n")
+    with pytest.raises(SystemExit, match=r"lacks the columns \['env_id', 'seed', 'metric'\]"):
+        benchmark_stats.main([str(tmp_path / "bad.csv")])
+
+
+PAGE = """Other tasks
+===========
+
+Prose that the script leaves alone.
+
+.. begin benchmark table spread (written by benchmarks/results_pages.py from the benchmark's summary.csv)
+.. end benchmark table spread
+
+More prose.
+"""
+
+
+def test_the_pages_tables_are_what_the_script_writes(tmp_path, capsys):
+    summary_path = tmp_path / "summary.csv"
+    benchmark_stats.summarise(synthetic_table(), reps=200, seed=0).to_csv(summary_path, index=False)
+    page = tmp_path / "docs" / "results" / "mpe.rst"
+    page.parent.mkdir(parents=True)
+    page.write_text(PAGE)
+    arguments = [str(summary_path), "--root", str(tmp_path)]
+    assert results_pages.main([*arguments, "--check"]) == 1
+    assert "docs/results/mpe.rst: its benchmark table differs" in capsys.readouterr().err
+    assert results_pages.main(arguments) == 0 and results_pages.main([*arguments, "--check"]) == 0
+    text = page.read_text()
+    assert text.startswith(PAGE.split(".. begin")[0]) and text.endswith(
+        ".. end benchmark table spread\n\nMore prose.\n"
+    )
+    rows = [line for line in text.splitlines() if line.startswith("   * - ")]
+    assert [row.removeprefix("   * - ") for row in rows] == [
+        "policy",
+        "MADDPG",
+        "IDDPG",
+        "MATD3",
+        "random",
+        results_pages.PAPER,
+    ]
+    assert "     - 2.500 [" in text and "     - 1.767 / 1.858" in text and "over 4 seeds" in text
+    docutils_core = pytest.importorskip("docutils.core")
+    parsed = docutils_core.publish_doctree(text, settings_overrides={"report_level": 2, "halt_level": 5})
+    warnings = [node.astext() for node in parsed.findall() if node.tagname == "system_message" and node["level"] >= 2]
+    assert not warnings, "the table is not valid reST"
+    page.write_text(text.replace("2.500 [", "2.6 ["))  # a figure edited by hand
+    assert results_pages.main([*arguments, "--check"]) == 1
+    assert "docs/results/mpe.rst" in capsys.readouterr().err
+
+
+def test_the_docs_tables_are_what_the_script_writes_from_the_docs_summary():
+    """Once the benchmark's summary is in the docs, every page's table must be the script's (none drifts)."""
+    with_markers = [t.page for t in results_pages.TABLES if results_pages.markers(t.name).search(_text(ROOT / t.page))]
+    if not (ROOT / results_pages.SUMMARY).exists():
+        assert not with_markers, f"{with_markers} have benchmark tables but {results_pages.SUMMARY} is missing"
+        pytest.skip(f"no benchmark data in the docs yet ({results_pages.SUMMARY}; issue 32)")
+    assert results_pages.main(["--check"]) == 0, "run python benchmarks/results_pages.py"
+
+
+def _text(path: pathlib.Path) -> str:
+    return path.read_text() if path.exists() else ""
