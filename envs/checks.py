@@ -62,14 +62,42 @@ def check_finite_actions(actions: Mapping[str, Any] | np.ndarray, agents: Sequen
         )
 
 
+def _integral_floats(array: np.ndarray, agents: Sequence[str]) -> np.ndarray:
+    """Non-integer actions as ``float64`` when each is a whole real number, else a ``ValueError`` naming the agent."""
+    items = array.reshape(-1).tolist() if array.dtype.kind not in "fb" else []  # floats and bools: real numbers
+    if array.dtype.kind == "c":  # astype(float64) would drop the imaginary part with a warning
+        i = next((i for i, item in enumerate(items) if item.imag != 0), 0)
+        problem = f"{items[i]!r}, a complex number"
+    elif not all(isinstance(item, numbers.Real) for item in items):
+        i = next(i for i, item in enumerate(items) if not isinstance(item, numbers.Real))
+        # A string above all: "1" would otherwise become the action 1.
+        problem = f"the string {items[i]!r}" if isinstance(items[i], (str, bytes)) else f"{items[i]!r}"
+    else:
+        check_finite_actions(array, agents)
+        as_float = array.astype(np.float64)
+        fractional = np.flatnonzero(as_float.reshape(-1) != np.round(as_float.reshape(-1)))
+        if not len(fractional):
+            return as_float
+        i = int(fractional[0])
+        problem = repr(float(as_float.reshape(-1)[i]))
+    raise ValueError(
+        f"The action of agent {agents[i % len(agents)]!r} is {problem}: discrete actions are integers, one per agent "
+        "(an index into the agent's actions); pass an int or an integer array."
+    )
+
+
 def check_integer_actions(
     actions: np.ndarray, agents: Sequence[str], n_actions: Any = None, meaning: str = ""
 ) -> np.ndarray:
     """Discrete actions: one integer per agent (integral floats such as ``2.0`` are accepted), in range.
 
+    Complex numbers, strings (``"1"``) and fractional floats are refused; a value outside the range
+    is reported as it is (a ``uint64`` above ``int64``'s range too, not as the ``int64`` it wraps to).
+
     :param actions: ``(n_agents,)``
     :param agents: the agents' names
     :param n_actions: the number of actions (one for all, or one per agent); ``None`` checks no range
+        (only that each action fits ``int64``)
     :param meaning: what the actions mean, added to the out-of-range message
     :return: the actions as integers (``int64``, or their own integer dtype when they were integers)
     :raises ValueError: naming the first agent whose action is not an integer or is out of range
@@ -79,27 +107,22 @@ def check_integer_actions(
         if not ((array < 0) | (array >= n_actions)).any():  # the common case: one pass, no copy
             return array
     elif array.dtype.kind not in "iu":
-        check_finite_actions(array, agents)
-        try:
-            as_float = array.astype(np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(f"Discrete actions must be integers, one per agent; got {actions!r}.") from None
-        fractional = np.flatnonzero(as_float != np.round(as_float))
-        if len(fractional):
-            i = int(fractional[0])
-            raise ValueError(
-                f"The action of agent {agents[i]!r} is {float(as_float[i])!r}: discrete actions are integers "
-                "(an index into the agent's actions)."
-            )
-        array = as_float
-    array = array.astype(np.int64)
-    if n_actions is not None:
+        if array.dtype.kind in "US" and isinstance(actions, (list, tuple)):
+            array = np.asarray(actions, dtype=object)  # numpy turned every item into text: find the one that was
+        array = _integral_floats(array, agents)
+    # The range is checked on the values as given (numpy compares uint64 and int64 exactly).
+    if n_actions is None:
+        outside = np.flatnonzero((array < -(2**63)) | (array >= 2**63))
+    else:
         outside = np.flatnonzero((array < 0) | (array >= np.asarray(n_actions)))
-        if len(outside):
-            i = int(outside[0])
-            limit = np.broadcast_to(np.asarray(n_actions), array.shape)[i]
-            raise ValueError(f"The action of agent {agents[i]!r} is {array[i]}: it must be in [0, {limit}){meaning}.")
-    return array
+    if len(outside):
+        i = int(outside[0])
+        value = int(array[i])
+        if n_actions is None:
+            raise ValueError(f"The action of agent {agents[i]!r} is {value}: it is outside int64's range.")
+        limit = np.broadcast_to(np.asarray(n_actions), array.shape)[i]
+        raise ValueError(f"The action of agent {agents[i]!r} is {value}: it must be in [0, {limit}){meaning}.")
+    return array.astype(np.int64)
 
 
 def integer_option(name: str, value: Any, minimum: int | None = None) -> int:
@@ -117,6 +140,23 @@ def integer_option(name: str, value: Any, minimum: int | None = None) -> int:
         )
         raise ValueError(f"{name} must be {kind}, got {value!r}.")
     return int(value)
+
+
+def limited_option(name: str, value: Any, limit: int, why: str, minimum: int = 1) -> int:
+    """A count or size option: a whole number in ``[minimum, limit]``, for options whose memory or time per
+    step grows with them.
+
+    :param name: the option's name, for the message
+    :param value: what was given
+    :param limit: the largest legal value
+    :param why: what grows with the option, and where the limit is set (the message says it)
+    :param minimum: the smallest legal value
+    :raises ValueError: for a non-integer (``inf``, ``1.5``), a value below ``minimum`` or above ``limit``
+    """
+    count = integer_option(name, value, minimum)
+    if count > limit:
+        raise ValueError(f"{name}={count} is above the limit of {limit:,} ({why}).")
+    return count
 
 
 def number_option(name: str, value: Any, minimum: float | None = None, strictly: bool = False) -> float:

@@ -188,6 +188,28 @@ def check_parallel_env(env: Any) -> None:
         )
 
 
+def check_agent_count(agents: Sequence[str], env: Any = None) -> None:
+    """Refuse no agents (an agent spec's; ``max_obs_dim`` would fail with "max() arg is an empty sequence"), and
+    a ``ParallelEnv`` ``env`` of fewer than two, with errors naming the fix."""
+    if env is None and not agents:
+        raise ValueError(
+            "The env has 0 agents: the joint spaces' first axis (Box(n_agents, obs_dim), one action per agent) is "
+            "empty, or the ParallelEnv's possible_agents is. Give the env its agents: MADDPG, IDDPG and MATD3 need "
+            "at least two."
+        )
+    if env is not None and not agents:
+        raise ValueError(
+            f"{type(env).__name__} has no agents: its possible_agents is empty. Set possible_agents to the agents' "
+            "names in the env's __init__ (PettingZoo's ParallelEnv API), before JointEnv reads it; MADDPG, IDDPG and "
+            "MATD3 need at least two agents."
+        )
+    if env is not None and len(agents) < 2:
+        raise ValueError(
+            f"{type(env).__name__} has {len(agents)} agent(s): MADDPG and IDDPG need at least two. "
+            "For a single-agent env use SB3's TD3 or DDPG directly."
+        )
+
+
 def success_of(metrics: Mapping[str, float] | None, success_metric: str) -> bool:
     """The episode's success: whether its metric ``success_metric`` is non-zero at the last step."""
     if metrics is None or success_metric not in metrics:

@@ -40,6 +40,7 @@ from pettingzoo.utils.env import ParallelEnv
 from sb3_maddpg.envs.checks import check_finite_actions, check_integer_actions
 from sb3_maddpg.envs.joint_agents import (
     AgentProgress,
+    check_agent_count,
     check_parallel_env,
     env_name,
     load_entry_point,
@@ -79,6 +80,9 @@ class AgentSpec:
     teams: tuple[str, ...]
     state_dim: int | None = None
     alive_flags: bool = False
+
+    def __post_init__(self) -> None:
+        check_agent_count(self.names)
 
     @property
     def n_agents(self) -> int:
@@ -168,11 +172,7 @@ class JointEnv(gym.Env):
         self.use_state, self.alive_flags = use_state, bool(alive_flags)
         self.agents: tuple[str, ...] = tuple(env.possible_agents)
         self._agent_set = frozenset(self.agents)
-        if len(self.agents) < 2:
-            raise ValueError(
-                f"{type(env).__name__} has {len(self.agents)} agent(s): MADDPG and IDDPG need at least two. "
-                "For a single-agent env use SB3's TD3 or DDPG directly."
-            )
+        check_agent_count(self.agents, env)
         self.agent_spec = self._build_spec(teams)
         self.reward_team = reward_team
         self._scalar_agents = scalar_agents(self.agent_spec.teams, reward_team)

@@ -10,9 +10,12 @@ from __future__ import annotations
 import os
 import warnings
 from collections.abc import Callable, Iterable, Sequence
+from typing import Any
 
 import cv2
 import numpy as np
+
+from sb3_maddpg.envs.checks import limited_option
 
 Color = tuple[int, int, int]
 
@@ -21,8 +24,18 @@ RENDER_MODES = ("rgb_array", "human")
 #: SDL's video drivers that show nothing (SDL picks "offscreen" itself where there is no display).
 INVISIBLE_DRIVERS = ("offscreen", "dummy")
 
+#: The largest ``render_size`` (a frame's side in pixels): a frame holds ``3 * render_size ** 2`` bytes
+#: (48 MiB at the limit; ``render_size=100000`` asked for 30 GB).
+MAX_RENDER_SIZE = 4096
+
 WHITE: Color = (255, 255, 255)
 BLACK: Color = (0, 0, 0)
+
+
+def render_size_option(render_size: Any) -> int:
+    """``render_size``: a whole number of pixels in ``[1, MAX_RENDER_SIZE]``."""
+    why = "a frame holds 3 * render_size ** 2 bytes; sb3_maddpg.envs.rendering.MAX_RENDER_SIZE"
+    return limited_option("render_size", render_size, MAX_RENDER_SIZE, why)
 
 
 def save_gif(frames: Iterable[np.ndarray], path: str | os.PathLike, fps: float = 10.0) -> str:

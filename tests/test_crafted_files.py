@@ -167,6 +167,45 @@ def test_the_allowlist_follows_no_attribute_chain(name):
     assert resolve_class("sb3_maddpg.maddpg.policies:MADDPGPolicy").__name__ == "MADDPGPolicy"
 
 
+def test_set_parameters_refuses_a_bomb_with_loads_message(trained, tmp_path, limits):
+    """set_parameters read the path with SB3's loader: no size limit, and a second read of the file."""
+    members = members_of(trained[1] / "model.zip")
+    limits.max_member_bytes = max(map(len, members.values()))
+    bomb = write_zip(tmp_path / "bomb.zip", {**members, "policy.pth": b"\0" * (64 * limits.max_member_bytes)})
+    message = r"is not a readable sb3-maddpg model .*the member 'policy.pth' unpacks to more than .* member limit"
+    for path in (bomb, tmp_path / "bomb"):  # SB3's suffix rule too
+        with pytest.raises(ValueError, match=message):
+            trained[0].set_parameters(path)
+    with pytest.raises(ValueError, match=message):
+        MADDPG.load(bomb)
+    with bomb.open("rb") as file, pytest.raises(ValueError, match=message.replace("is not", "the model file is not")):
+        trained[0].set_parameters(file)
+
+
+def test_set_parameters_reads_the_file_once_and_loads_the_saved_parameters(trained, tmp_path, monkeypatch):
+    model, folder = trained
+    fresh = MADDPG("MlpPolicy", SPREAD, **{**TINY, "seed": 1})
+    obs = gym.make(SPREAD).reset(seed=0)[0]
+    assert not np.allclose(fresh.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+    path = tmp_path / "model.zip"
+    path.write_bytes((folder / "model.zip").read_bytes())
+    original, reads = persistence.read_file_bytes, []
+
+    def read_then_swap(file, source):
+        reads.append(source)
+        content = original(file, source)
+        path.write_bytes(b"not a zip")  # what SB3's loader would open if it read the path again
+        return content
+
+    monkeypatch.setattr(persistence, "read_file_bytes", read_then_swap)
+    fresh.set_parameters(path)
+    assert reads == [str(path)]  # through the bounded read, once
+    np.testing.assert_array_equal(fresh.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+    other = MADDPG("MlpPolicy", SPREAD, **{**TINY, "seed": 2})
+    other.set_parameters(model.get_parameters())  # a dict passes through, as in SB3
+    np.testing.assert_array_equal(other.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+
+
 # -- replay buffers ----------------------------------------------------------------------------------------
 def rewrite_buffer(source: pathlib.Path, target: pathlib.Path, arrays=None, attributes=None, drop=()) -> pathlib.Path:
     members = members_of(source)

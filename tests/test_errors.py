@@ -7,8 +7,8 @@ from conftest import SPEAKER_LISTENER, SPREAD
 from gymnasium import spaces
 from pettingzoo.utils.env import ParallelEnv
 
-from sb3_maddpg import MADDPG
-from sb3_maddpg.envs import JointEnv
+from sb3_maddpg import IDDPG, MADDPG, MATD3
+from sb3_maddpg.envs import AgentSpec, JointEnv
 
 FAST = dict(learning_starts=20, batch_size=16, buffer_size=500, seed=0)
 
@@ -58,6 +58,36 @@ class TinyParallelEnv(ParallelEnv):
 def test_single_agent_env():
     with pytest.raises(ValueError, match="at least two.*TD3"):
         JointEnv(TinyParallelEnv(n_agents=1))
+
+
+class JointBoxEnv(gym.Env):
+    """A gym env with joint spaces of its own (no JointEnv): ``(n_agents, obs_dim)`` observations."""
+
+    def __init__(self, observation_space, action_space):
+        self.observation_space, self.action_space = observation_space, action_space
+
+    def reset(self, seed=None, options=None):
+        return np.zeros(self.observation_space.shape, np.float32), {}
+
+    def step(self, action):
+        return np.zeros(self.observation_space.shape, np.float32), 0.0, False, False, {}
+
+
+def test_an_env_of_no_agents_is_named_not_an_empty_max():
+    """0 agents gave "max() arg is an empty sequence" from deep in the policy's construction."""
+    with pytest.raises(ValueError, match="TinyParallelEnv has no agents: its possible_agents is empty. Set"):
+        JointEnv(TinyParallelEnv(n_agents=0))
+    no_agents = r"The env has 0 agents: the joint spaces' first axis .* Give the env its agents"
+    with pytest.raises(ValueError, match=no_agents):
+        AgentSpec.from_spaces(spaces.Box(-1, 1, (0, 3)), spaces.Box(-1, 1, (0, 2)))
+    with pytest.raises(ValueError, match=no_agents):
+        AgentSpec.from_spaces(spaces.Box(-1, 1, (0, 3)), spaces.MultiDiscrete(np.zeros(0, dtype=np.int64)))
+    with pytest.raises(ValueError, match=no_agents):
+        AgentSpec((), (), (), False, ())
+    for algorithm in (MADDPG, IDDPG, MATD3):
+        for action_space in (spaces.Box(-1, 1, (0, 2)), spaces.MultiDiscrete(np.zeros(0, dtype=np.int64))):
+            with pytest.raises(ValueError, match=no_agents):
+                algorithm("MlpPolicy", JointBoxEnv(spaces.Box(-1, 1, (0, 3)), action_space), **FAST)
 
 
 def test_single_agent_gym_env_is_refused_by_the_algorithm():

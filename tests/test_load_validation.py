@@ -131,3 +131,30 @@ def test_options_and_spaces_the_buffer_cannot_serve_are_refused_at_construction(
     as_bytes = gym.wrappers.TransformObservation(env, lambda obs: obs.astype(np.uint8), space)
     with pytest.raises(ValueError, match="observation_space=.* is not valid: the joint observations are floats"):
         MADDPG("MlpPolicy", as_bytes, **TINY)
+
+
+class JointBoxEnv(gym.Env):
+    """Joint spaces given directly (no JointEnv): 3 agents of 4 observations, the action space as given."""
+
+    observation_space = gym.spaces.Box(-1, 1, (3, 4), np.float32)
+
+    def __init__(self, action_space: gym.spaces.Space) -> None:
+        self.action_space = action_space
+
+    def reset(self, seed=None, options=None):
+        return np.zeros((3, 4), np.float32), {}
+
+    def step(self, action):
+        return np.zeros((3, 4), np.float32), 0.0, False, False, {}
+
+
+@pytest.mark.parametrize("algorithm", [MADDPG, IDDPG, MATD3])
+def test_integer_box_actions_and_action_size_0_are_refused_at_construction(algorithm):
+    """They used to crash at the first update, after learning_starts (check_buffer_spaces)."""
+    integers = JointBoxEnv(gym.spaces.Box(-1, 1, (3, 2), np.int64))
+    with pytest.raises(ValueError, match="action_space=.* is not valid: continuous actions are floats; use Multi"):
+        algorithm("MlpPolicy", integers, **TINY)
+    empty = JointBoxEnv(gym.spaces.Box(-1, 1, (3, 0), np.float32))
+    with pytest.raises(ValueError, match="action_space=.* is not valid: every agent needs at least one action value"):
+        algorithm("MlpPolicy", empty, **TINY)
+    algorithm("MlpPolicy", JointBoxEnv(gym.spaces.Box(-1, 1, (3, 2), np.float32)), **TINY)  # floats: built

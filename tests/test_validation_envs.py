@@ -129,3 +129,41 @@ def test_the_helpers_check_dicts_arrays_and_big_finite_values():
     with pytest.raises(ValueError, match="agent 'a'"):
         check_finite_actions(np.array([[np.nan, 0.0], [0.0, 0.0]]), agents)
     np.testing.assert_array_equal(check_integer_actions(np.array([1.0, 3.0]), agents, 4), [1, 3])
+
+
+@pytest.mark.parametrize(
+    "actions, message",
+    [
+        (np.array([1, 1 + 1j]), r"agent 'b' is \(1\+1j\), a complex number: discrete actions are integers"),
+        (np.array([1 + 0j, 2]), r"agent 'a' is \(1\+0j\), a complex number"),
+        (np.array(["1", "2"]), r"agent 'a' is the string '1': discrete actions are integers"),
+        ([1, "1"], r"agent 'b' is the string '1'"),  # numpy made both text: the agent that gave the string is named
+        (np.array([0, None], dtype=object), "agent 'b' is None: discrete actions are integers"),
+        (np.array([0.0, 1.5]), "agent 'b' is 1.5: discrete actions are integers"),
+        (np.array([1, np.iinfo(np.uint64).max], dtype=np.uint64), r"agent 'b' is 18446744073709551615: it must be in"),
+        (np.array([1e20, 0.0]), r"agent 'a' is 100000000000000000000: it must be in \[0, 4\)"),
+    ],
+)
+def test_discrete_actions_that_are_not_integers_are_refused_naming_the_agent(actions, message):
+    """``1+1j`` and ``"1"`` were taken as the action 1, and the largest uint64 was reported as -1."""
+    with pytest.raises(ValueError, match=message):
+        check_integer_actions(actions, ["a", "b"], 4)
+
+
+def test_integer_actions_of_every_integer_kind_are_kept():
+    agents = ["a", "b"]
+    for actions in (np.array([1, 3], dtype=np.uint64), np.array([1, 3], dtype=object), [np.int8(1), 3.0]):
+        np.testing.assert_array_equal(check_integer_actions(actions, agents, 4), [1, 3])
+    with pytest.raises(ValueError, match="agent 'a' is 18446744073709551615: it is outside int64's range"):
+        check_integer_actions(np.array([2**64 - 1, 0], dtype=np.uint64), agents)  # no range given: int64's
+    np.testing.assert_array_equal(check_integer_actions(np.array([-3, 1]), agents), [-3, 1])
+
+
+@pytest.mark.parametrize("value", [1 + 1j, "1"])
+def test_an_env_refuses_a_complex_or_string_discrete_action(value):
+    env = gym.make("sb3_maddpg/PressurePlate-linear-4p-v0")
+    env.reset(seed=0)
+    action = env.action_space.sample().astype(object)
+    action[1] = value
+    with pytest.raises(ValueError, match="agent 'agent_1' is .*discrete actions are integers"):
+        env.step(action)

@@ -30,6 +30,9 @@ import numpy as np
 DIGIT_SOURCES = ("auto", "mnist", "sklearn")
 #: The upscaled image's larger side is at least this many pixels when ``upscale=None``.
 DEFAULT_MIN_SIDE = 112
+#: The largest side of an upscaled image, in pixels: the resize and the contour search grow with the pixels
+#: (``upscale=10000`` on a 28x28 digit asked for a 280,000 x 280,000 image, 78 GB).
+MAX_UPSCALED_SIDE = 4096
 
 
 class ContourError(ValueError):
@@ -158,6 +161,20 @@ def load_digit_images(
     return images, labels, source
 
 
+def check_upscale(shape: Sequence[int], upscale: int | None) -> None:
+    """Refuse an ``upscale`` that makes an image of ``shape`` (height, width) larger than :data:`MAX_UPSCALED_SIDE`.
+
+    :raises ValueError: naming the option, the upscaled size and the limit
+    """
+    if upscale is not None and upscale > 1 and max(shape) * upscale > MAX_UPSCALED_SIDE:
+        height, width = shape[:2]
+        raise ValueError(
+            f"upscale={upscale} makes a {height}x{width} image {height * upscale}x{width * upscale} pixels, above the "
+            f"limit of {MAX_UPSCALED_SIDE} a side (the resize and the contour search grow with the pixels; "
+            "sb3_maddpg.envs.drawing.digits.MAX_UPSCALED_SIDE): lower upscale, or leave it None."
+        )
+
+
 # -- image to polygon -------------------------------------------------------------------------
 def as_grayscale_uint8(image: np.ndarray) -> np.ndarray:
     """Check that ``image`` is a usable 2-D grayscale image and return it as uint8.
@@ -217,6 +234,7 @@ def image_to_polygon(
         upscale = max(1, math.ceil(DEFAULT_MIN_SIDE / max(gray.shape)))
     if upscale < 1:
         raise ValueError(f"upscale must be an integer >= 1, got {upscale}.")
+    check_upscale(gray.shape, upscale)
     if upscale > 1:
         gray = cv2.resize(gray, (gray.shape[1] * upscale, gray.shape[0] * upscale), interpolation=cv2.INTER_CUBIC)
     _, binary = cv2.threshold(gray, threshold, 255, cv2.THRESH_BINARY)

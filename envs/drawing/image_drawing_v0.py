@@ -26,7 +26,7 @@ from pettingzoo.utils import parallel_to_aec
 from sb3_maddpg.envs import rendering
 from sb3_maddpg.envs.checks import check_finite_actions, check_integer_actions, integer_option, number_option
 from sb3_maddpg.envs.drawing import geometry, rewards, sensors
-from sb3_maddpg.envs.drawing.digits import ContourError, Polygon, image_to_polygon, load_digit_images
+from sb3_maddpg.envs.drawing.digits import ContourError, Polygon, check_upscale, image_to_polygon, load_digit_images
 from sb3_maddpg.envs.particle import (
     DEFAULT_SENSITIVITY,
     MOVE_DIM,
@@ -139,7 +139,7 @@ class ImageDrawingEnv(ParallelEnv):
         }
         self.spawn_range = number_option("spawn_range", spawn_range, 0.0)
         self.render_mode = render_mode
-        self.render_size = integer_option("render_size", render_size, 1)
+        self.render_size = rendering.render_size_option(render_size)
         self._window = rendering.human_window(render_mode, self.metadata["name"], self.metadata["render_fps"])
 
         self._polygons: dict[int, Polygon] = {}
@@ -154,6 +154,7 @@ class ImageDrawingEnv(ParallelEnv):
                     raise ContourError(f"images[{i}]: {err}") from None
         else:
             self.images, self.image_labels, self.digit_source = load_digit_images(digit_source, digits)
+            check_upscale(self.images.shape[1:], self.contour_kwargs["upscale"])  # user images: checked above
         if len(self.images) == 0:
             raise ValueError(f"No images: pass at least one, or widen the digits filter (got digits={digits!r}).")
 
@@ -185,7 +186,7 @@ class ImageDrawingEnv(ParallelEnv):
         n_neighbors: int,
         render_mode: str | None,
     ) -> None:
-        integer_option("n_agents", n_agents, 1)
+        sensors.agent_count_option(n_agents)
         if mode not in rewards.MODES:
             raise ValueError(f"mode must be one of {rewards.MODES}, got {mode!r}.")
         number_option("agent_radius", agent_radius, 0.0, strictly=True)

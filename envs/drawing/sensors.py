@@ -19,9 +19,22 @@ slice        size  content
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
+from sb3_maddpg.envs.checks import limited_option
+
 BASE_OBS_DIM = 9
+#: The most agents a drawing env may have: each step sorts every agent's distances to all the others
+#: (``n_agents ** 2`` of them; 1,000 agents take about 0.1 s a step, 10,000 would take about 10 s and 0.8 GB).
+MAX_AGENTS = 1000
+
+
+def agent_count_option(n_agents: Any) -> int:
+    """``n_agents``: a whole number in ``[1, MAX_AGENTS]``."""
+    why = "each step sorts every agent's distances to the others; sb3_maddpg.envs.drawing.sensors.MAX_AGENTS"
+    return limited_option("n_agents", n_agents, MAX_AGENTS, why)
 
 
 def observation_dim(n_agents: int, n_neighbors: int) -> int:

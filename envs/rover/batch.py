@@ -18,9 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from sb3_maddpg.envs.checks import check_finite_actions, integer_option
+from sb3_maddpg.envs.checks import check_finite_actions, limited_option
 from sb3_maddpg.envs.joint_env import JointEnv
-from sb3_maddpg.envs.rover import world
+from sb3_maddpg.envs.rover import limits, world
 from sb3_maddpg.envs.rover.rover_domain_v0 import RoverDomainEnv
 
 
@@ -37,10 +37,12 @@ class RoverDomainBatch:
     """
 
     def __init__(self, n_envs: int = 8, **env_kwargs: Any) -> None:
-        self.n_envs = integer_option("n_envs", n_envs, 1)
+        why = f"each world is an env object of its own, all scored every step; {limits.__name__}.MAX_WORLDS"
+        self.n_envs = limited_option("n_envs", n_envs, limits.MAX_WORLDS, why)
         #: One env per world: it draws the world's episode starts and renders it.
         self.worlds = [RoverDomainEnv(**env_kwargs) for _ in range(self.n_envs)]
         base = self.worlds[0]
+        limits.check_counterfactual_size(base.n_rovers, base.n_pois, base.coupling, base.reward, self.n_envs)
         joint = JointEnv(base)
         self.agent_spec = joint.agent_spec
         self.observation_space, self.action_space = joint.observation_space, joint.action_space

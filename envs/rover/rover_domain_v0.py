@@ -21,8 +21,8 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec
 
 from sb3_maddpg.envs.checks import check_finite_actions, integer_option, number_option
-from sb3_maddpg.envs.rendering import RENDER_MODES, human_window
-from sb3_maddpg.envs.rover import rewards, sensors, world
+from sb3_maddpg.envs.rendering import RENDER_MODES, human_window, render_size_option
+from sb3_maddpg.envs.rover import limits, rewards, sensors, world
 
 REWARD_TIMINGS = ("step", "final")
 ROVER_SPAWNS = ("centre", "uniform")
@@ -103,15 +103,15 @@ class RoverDomainEnv(ParallelEnv):
         _check_choice("rover_spawn", rover_spawn, ROVER_SPAWNS)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}.")
-        for name, value in (("n_rovers", n_rovers), ("n_pois", n_pois), ("n_sectors", n_sectors)):
-            integer_option(name, value, 1)
-        integer_option("render_size", render_size, 1)
+        limits.check_counts(n_rovers, n_pois, n_sectors)
+        render_size_option(render_size)
         integer_option("coupling", coupling)
         if not 1 <= coupling <= n_rovers:
             raise ValueError(
                 f"coupling must be an integer in [1, n_rovers={n_rovers}], got {coupling!r}: "
                 "with more rovers needed than exist no POI can ever be observed."
             )
+        limits.check_counterfactual_size(int(n_rovers), int(n_pois), int(coupling), reward)
         integer_option("max_cycles", max_cycles, 1)
         # A negative power makes a detection grow with distance (and 1 / inf ** -p divides by 0).
         number_option("distance_power", distance_power, 0.0)

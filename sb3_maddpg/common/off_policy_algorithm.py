@@ -38,6 +38,7 @@ from sb3_maddpg.common.persistence import (
     check_agent_spec,
     model_file_name,
     read_model_data,
+    read_model_members,
     read_replay_buffer_into,
     save_model,
     write_replay_buffer,
@@ -323,6 +324,24 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         :raises ValueError: for a buffer of other spaces, agents, envs or options, or of another step
         """
         read_replay_buffer_into(self, path, allow_pickle, check_timesteps)
+
+    def set_parameters(
+        self,
+        load_path_or_dict: str | pathlib.Path | io.BufferedIOBase | dict[str, dict],
+        exact_match: bool = True,
+        device: th.device | str = "auto",
+    ) -> None:
+        """SB3's ``set_parameters``; a file is read once, within the limits :meth:`load` applies
+        (:mod:`~sb3_maddpg.common.load_limits`), and SB3 reads those bytes, not the path again.
+
+        :param load_path_or_dict: a saved model (path or file object), or SB3's dict of state dicts
+        :param exact_match: SB3's: every parameter must be given
+        :param device: SB3's: where the parameters go
+        :raises ValueError: for a file above a limit or not a readable model zip, as :meth:`load`
+        """
+        if not isinstance(load_path_or_dict, dict):
+            load_path_or_dict = io.BytesIO(read_model_members(load_path_or_dict)[0])
+        super().set_parameters(load_path_or_dict, exact_match=exact_match, device=device)  # type: ignore[arg-type]
 
     @classmethod
     def load(  # type: ignore[override]

@@ -3,12 +3,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import os
 import pathlib
 import zipfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -97,24 +98,47 @@ def model_file_name(path: PathLike) -> str:
     return "the model file" if isinstance(path, io.BufferedIOBase) else str(with_suffix(path, "zip"))
 
 
-def read_archive(path: PathLike) -> tuple[io.BytesIO, dict[str, Any], dict[str, Any]]:
-    """Read a saved model once, into memory and within :data:`~sb3_maddpg.common.load_limits.LIMITS`:
-    its ``data`` JSON and the plain-form manifest, without unpickling anything.
+@contextlib.contextmanager
+def _readable_model(name: str) -> Iterator[None]:
+    """Turn what a corrupt, truncated or oversized model file raises into one clear ``ValueError``."""
+    try:
+        yield
+    except (zipfile.BadZipFile, ValueError, EOFError, OSError) as error:
+        raise ValueError(
+            f"{name} is not a readable sb3-maddpg model (truncated or corrupt, or above a size limit: {error}). "
+            "Load an earlier checkpoint (CheckpointCallback keeps them) or save the model again."
+        ) from error
 
-    :return: the file's bytes, for SB3's loader (so that it reads what was checked here, not the path
-        again), the parsed ``data`` entries, and the manifest (empty for a file saved before it existed)
-    :raises ValueError: when the file is missing its data, is above a limit, or is not a readable model archive
+
+def read_model_members(path: PathLike) -> tuple[bytes, dict[str, bytes]]:
+    """Read a saved model once, into memory and within :data:`~sb3_maddpg.common.load_limits.LIMITS`.
+
+    :return: the file's bytes (for SB3's loader, so that it reads what was checked here, not the path
+        again) and its members, decompressed
+    :raises FileNotFoundError: for a path with no file
+    :raises ValueError: when the file is above a limit or is not a readable zip
     """
-    if isinstance(path, io.BufferedIOBase):
-        name = "the model file"
-    else:
+    name = model_file_name(path)
+    if not isinstance(path, io.BufferedIOBase):
         path = with_suffix(path, "zip")
-        name = str(path)
         if not path.exists():
             raise FileNotFoundError(f"No saved model at {path}.")
-    try:
+    with _readable_model(name):
         content = read_file_bytes(path, name)
-        members = read_zip_members(content, name)
+        return content, read_zip_members(content, name)
+
+
+def read_archive(path: PathLike) -> tuple[io.BytesIO, dict[str, Any], dict[str, Any]]:
+    """Read a saved model once (:func:`read_model_members`): its ``data`` JSON and the plain-form
+    manifest, without unpickling anything.
+
+    :return: the file's bytes, for SB3's loader, the parsed ``data`` entries, and the manifest
+        (empty for a file saved before it existed)
+    :raises ValueError: when the file is missing its data, is above a limit, or is not a readable model archive
+    """
+    content, members = read_model_members(path)
+    name = model_file_name(path)
+    with _readable_model(name):
         if "data" not in members or "policy.pth" not in members:
             raise ValueError("it has no 'data' or 'policy.pth' entry")
         raw = parse_json(members["data"], f"{name} (member 'data')")
@@ -125,11 +149,6 @@ def read_archive(path: PathLike) -> tuple[io.BytesIO, dict[str, Any], dict[str, 
         )
         if not isinstance(raw, dict) or not isinstance(manifest, dict):
             raise ValueError("its 'data' or manifest is not a JSON object")
-    except (zipfile.BadZipFile, ValueError, EOFError, OSError) as error:
-        raise ValueError(
-            f"{name} is not a readable sb3-maddpg model (truncated or corrupt, or above a size limit: {error}). "
-            "Load an earlier checkpoint (CheckpointCallback keeps them) or save the model again."
-        ) from error
     return io.BytesIO(content), raw, manifest
 
 
