@@ -1,4 +1,4 @@
-# The two set-up commands of the README: `make demo` (the main job) and `make test`.
+# The two set-up commands of the README: `make demo` (the main job; `make demo-quick`) and `make test`.
 # Each creates the virtual environment and installs what it needs on first use.
 # Prerequisites: Python 3.10+ with its venv module, make, git.
 VENV ?= .venv
@@ -20,9 +20,10 @@ $(VENV)/.created:
 	touch $@
 
 # Both installs are editable (the working tree is what runs), so either may come first.
-# The demo needs the base install only (no test, docs or rl-zoo3 stack).
-$(VENV)/.demo-installed: $(VENV)/.created setup.cfg pyproject.toml constraints.txt
-	$(QUIET_EDITABLE) $(PY) -m pip install $(PIP_FLAGS) $(TORCH_INDEX) -c constraints.txt -e .
+# The demo trains through the command line (`sb3-maddpg train`), so it needs the zoo extra (rl-zoo3),
+# not the test or docs stacks.
+$(VENV)/.demo-zoo-installed: $(VENV)/.created setup.cfg pyproject.toml constraints.txt
+	$(QUIET_EDITABLE) $(PY) -m pip install $(PIP_FLAGS) $(TORCH_INDEX) -c constraints.txt -e ".[zoo]"
 	touch $@
 
 # The tests need every extra.
@@ -32,8 +33,13 @@ $(VENV)/.test-installed: $(VENV)/.created setup.cfg pyproject.toml constraints.t
 
 install: $(VENV)/.test-installed
 
-demo: $(VENV)/.demo-installed
+# MADDPG and IDDPG on speaker-listener with their YAML entries, side by side (ARGS: the script's options).
+demo: $(VENV)/.demo-zoo-installed
 	$(PY) examples/speaker_listener.py $(ARGS)
+
+# The same with 320,000 steps per algorithm instead of 832,000: under 3 minutes on 2 cores.
+demo-quick: $(VENV)/.demo-zoo-installed
+	$(PY) examples/speaker_listener.py --quick $(ARGS)
 
 lint: $(VENV)/.test-installed
 	$(PY) -m ruff check .
@@ -45,4 +51,4 @@ test: lint
 docs: $(VENV)/.test-installed
 	$(PY) -m sphinx -W --keep-going -b html docs docs/_build/html
 
-.PHONY: install demo lint test docs
+.PHONY: install demo demo-quick lint test docs

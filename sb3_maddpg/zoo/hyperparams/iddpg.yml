@@ -74,8 +74,26 @@ sb3_maddpg/SimplePush-v0:
   env_kwargs:
     reward_team: agent
 
+# Cooperative communication: MADDPG's entry (maddpg.yml) wherever the option exists for IDDPG, so that
+# `make demo` (examples/speaker_listener.py) compares the two algorithms and nothing else: 64 batched
+# worlds, one update per vector step, gamma 0.8, observations normalised by VecNormalize, the relaxed
+# moves (simplex_actions), 2 x 256 critics and 2 x 128 actors, batches of 1024, Adam's step from 1e-3 to
+# 1e-4, delayed actor updates, 832,000 steps (13,000 updates). Left out: MADDPG's team_critic (one
+# centralised critic for the team), which IDDPG lacks: its critics are local, one per agent, each over
+# its own observation and action (IDDPGPolicy refuses team_critic=True).
 sb3_maddpg/SimpleSpeakerListener-v0:
   <<: *mpe
+  n_timesteps: !!float 8.32e5
+  gamma: 0.8
+  # Observations only (the rewards stay the env's); the statistics are saved with the model.
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  n_envs: 64
+  train_freq: 1
+  gradient_steps: 1
+  learning_rate: lin_1e-3_1e-4
+  batch_size: 1024
+  policy_kwargs: "dict(net_arch=dict(pi=[128, 128], qf=[256, 256]), activation_fn=nn.ReLU, simplex_actions=True)"
+  policy_delay: 2
   # info["is_success"] at episode end (the paper's success): in the monitor files for `plot_train -y success`.
   monitor_kwargs: "dict(info_keywords=('is_success',))"
 
