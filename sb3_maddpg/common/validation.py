@@ -47,14 +47,14 @@ def _fail(name: str, value: Any, expected: str) -> None:
     raise InvalidSetting(f"{name}={_describe(value)} is not valid: {expected}.", name)
 
 
-def _is_integer(value: Any) -> bool:
+def is_integer(value: Any) -> bool:
     # Integral types only (int, numpy integers): SB3 sizes arrays with these, and a float fails there.
     return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
 
 
 def check_integer(name: str, value: Any, minimum: int, expected: str) -> None:
     """``value`` must be an integer (an int or a numpy integer, not a bool) of at least ``minimum``."""
-    if not _is_integer(value) or value < minimum:
+    if not is_integer(value) or value < minimum:
         _fail(name, value, expected)
 
 
@@ -105,7 +105,7 @@ def check_count(name: str, value: Any, minimum: int, expected: str) -> None:
     """A whole number of at least ``minimum``: an integer, or a float that is one (``2.0`` from a YAML file);
     ``inf``, NaN and ``1.5`` are refused."""
     whole = isinstance(value, float) and math.isfinite(value) and value.is_integer()
-    if not (_is_integer(value) or whole) or value < minimum:
+    if not (is_integer(value) or whole) or value < minimum:
         _fail(name, value, expected)
 
 
@@ -162,7 +162,7 @@ def check_net_arch(net_arch: Any) -> None:
         layers = list(net_arch)
     else:
         _fail("policy_kwargs['net_arch']", net_arch, expected)
-    if not all(_is_integer(size) and size >= 1 for size in layers):
+    if not all(is_integer(size) and size >= 1 for size in layers):
         _fail("policy_kwargs['net_arch']", net_arch, expected)
 
 
@@ -177,7 +177,7 @@ def check_train_freq(train_freq: Any) -> None:
         frequency = train_freq[0]
     else:
         frequency = train_freq
-    if not _is_integer(frequency) or frequency < 1:
+    if not is_integer(frequency) or frequency < 1:
         _fail("train_freq", train_freq, expected)
 
 
@@ -250,7 +250,7 @@ def check_algorithm_arguments(arguments: Mapping[str, Any]) -> None:
     check_number("tau", a["tau"], "the soft target update coefficient lies in (0, 1] (the paper: 0.01)", 0, 1, True)
     check_number("gamma", a["gamma"], "the discount factor lies in [0, 1] (the paper: 0.95)", 0, 1)
     check_train_freq(a["train_freq"])
-    if not (_is_integer(a["gradient_steps"]) and (a["gradient_steps"] >= 1 or a["gradient_steps"] == -1)):
+    if not (is_integer(a["gradient_steps"]) and (a["gradient_steps"] >= 1 or a["gradient_steps"] == -1)):
         _fail("gradient_steps", a["gradient_steps"], "an integer >= 1, or -1 for as many as env steps collected")
     check_number("exploration_noise", a["exploration_noise"], "a noise std >= 0 (0: no noise)", 0)
     check_temperature(a["gumbel_temperature"])
@@ -346,7 +346,7 @@ def check_loaded_settings(
     """
     settings = constructor_settings(algorithm, {**data, **overrides})
     sizes = settings["batch_size"], settings["buffer_size"]
-    if "buffer_size" in overrides and "batch_size" not in overrides and all(_is_integer(size) for size in sizes):
+    if "buffer_size" in overrides and "batch_size" not in overrides and all(is_integer(size) for size in sizes):
         # A smaller buffer for a model that only plays (rl-zoo3's enjoy loads with buffer_size=1) is fine.
         settings["buffer_size"] = max(sizes)
     try:

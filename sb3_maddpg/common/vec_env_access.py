@@ -7,13 +7,10 @@ from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices
 
-
-def _is_integer(value: Any) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+from sb3_maddpg.common.validation import is_integer
 
 
 class WorldAttributeAccess:
@@ -26,7 +23,7 @@ class WorldAttributeAccess:
     def _world_indices(self, indices: VecEnvIndices) -> list[int]:
         """SB3's ``indices`` (``None``, an int or ints), each checked to name a world, the same for every method."""
         chosen = list(self._get_indices(indices))
-        bad = [i for i in chosen if not (_is_integer(i) and 0 <= i < self.num_envs)]
+        bad = [i for i in chosen if not (is_integer(i) and 0 <= i < self.num_envs)]
         if bad:
             raise IndexError(
                 f"indices={indices!r}: {bad} name no world of this BatchedVecEnv, whose worlds are 0 to "
@@ -67,6 +64,6 @@ class WorldAttributeAccess:
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
         """SB3's ``seed`` (world ``i`` gets ``seed + i`` at the next reset), refusing what that reset would refuse."""
-        if seed is not None and not (_is_integer(seed) and seed >= 0):
+        if seed is not None and not (is_integer(seed) and seed >= 0):
             raise ValueError(f"seed={seed!r} is not valid: None or an integer >= 0 (NumPy's generators refuse others).")
         return super().seed(seed)

@@ -63,6 +63,8 @@ from unittest import mock
 
 import yaml
 
+from sb3_maddpg.zoo.argv import has_option, matches, option_value
+
 COMMANDS = ("train", "enjoy", "record_video", "plot_train", "plot_from_file", "all_plots")
 THREADS_ENV_VAR = "SB3_MADDPG_NUM_THREADS"
 DEFAULT_ALGO = "maddpg"
@@ -80,25 +82,6 @@ plot_train, all_plots, plot_from_file --save-figure PATH.
 
 
 # -- argv helpers ---------------------------------------------------------------------------------------
-def _matches(token: str, flags: Sequence[str]) -> bool:
-    return token in flags or any(token.startswith(f"{flag}=") for flag in flags if flag.startswith("--"))
-
-
-def _has_option(argv: Sequence[str], *flags: str) -> bool:
-    return any(_matches(token, flags) for token in argv)
-
-
-def _option_value(argv: Sequence[str], *flags: str) -> str | None:
-    """The value of the last occurrence of a one-value option, ``None`` when absent."""
-    value = None
-    for i, token in enumerate(argv):
-        if token in flags and i + 1 < len(argv):
-            value = argv[i + 1]
-        elif _matches(token, flags) and "=" in token:
-            value = token.split("=", 1)[1]
-    return value
-
-
 def _pop_option(argv: list[str], flag: str) -> str | None:
     """Remove one of our own options (rl-zoo3 does not know it) from ``argv`` and return its value."""
     for i, token in enumerate(argv):
@@ -140,7 +123,7 @@ def _map_option_values(argv: list[str], flags: Sequence[str], transform: Callabl
     for token in argv:
         if token.startswith("-") and not _is_number(token):
             in_values = token in flags
-            if _matches(token, flags) and "=" in token:
+            if matches(token, flags) and "=" in token:
                 name, value = token.split("=", 1)
                 token = f"{name}={transform(value)}"
         elif in_values:
@@ -223,15 +206,15 @@ def init_rdb_storage(url: str, attempts: int = 5) -> None:
 
 # -- commands -------------------------------------------------------------------------------------------
 def _algo_of(argv: Sequence[str]) -> str:
-    return _option_value(argv, "--algo") or DEFAULT_ALGO
+    return option_value(argv, "--algo") or DEFAULT_ALGO
 
 
 def find_resume_checkpoint(argv: list[str], given: str | None) -> pathlib.Path:
     """The checkpoint ``--resume`` continues (:func:`sb3_maddpg.zoo.cli_checks.choose_resume_checkpoint`)."""
     from sb3_maddpg.zoo.cli_checks import choose_resume_checkpoint
 
-    folder = _option_value(argv, "-f", "--log-folder") or DEFAULT_LOG_FOLDER
-    return choose_resume_checkpoint(argv, given, _algo_of(argv), folder, _option_value(argv, "--env"))
+    folder = option_value(argv, "-f", "--log-folder") or DEFAULT_LOG_FOLDER
+    return choose_resume_checkpoint(argv, given, _algo_of(argv), folder, option_value(argv, "--env"))
 
 
 def _prepare_resume(argv: list[str]) -> pathlib.Path | None:
@@ -240,7 +223,7 @@ def _prepare_resume(argv: list[str]) -> pathlib.Path | None:
     resuming, given = _pop_optional_value(argv, "--resume")
     if not resuming:
         return None
-    if _has_option(argv, "-i", "--trained-agent"):
+    if has_option(argv, "-i", "--trained-agent"):
         raise SystemExit("sb3-maddpg: give either --resume or -i, not both.")
     checkpoint = find_resume_checkpoint(argv, given)
     argv += ["-i", str(checkpoint)]
@@ -252,14 +235,14 @@ def _prepare_train(argv: list[str]) -> list[str]:
 
     preset = _pop_option(argv, "--preset")
     algo = _algo_of(argv)
-    storage = _option_value(argv, "--storage")
+    storage = option_value(argv, "--storage")
     if storage and not storage.endswith(".log"):
         init_rdb_storage(storage)
     # Injected options go first: where a user passes the same option, argparse keeps the user's (the last).
-    front = [] if _has_option(argv, "--algo") else ["--algo", DEFAULT_ALGO]
+    front = [] if has_option(argv, "--algo") else ["--algo", DEFAULT_ALGO]
     if algo in ZOO_ALGOS:
         front += ["--conf-file", str(hyperparams_file(algo))]
-    if not _has_option(argv, "--gym-packages"):
+    if not has_option(argv, "--gym-packages"):
         front += ["--gym-packages", "sb3_maddpg"]
     argv = [*front, *argv]
     if preset:
@@ -270,9 +253,9 @@ def _prepare_train(argv: list[str]) -> list[str]:
 
 
 def _prepare_playback(argv: list[str], command: str) -> list[str]:
-    front = [] if _has_option(argv, "--algo") else ["--algo", DEFAULT_ALGO]
+    front = [] if has_option(argv, "--algo") else ["--algo", DEFAULT_ALGO]
     front += ["-f", DEFAULT_LOG_FOLDER]
-    if command == "enjoy" and not _has_option(argv, "--gym-packages"):
+    if command == "enjoy" and not has_option(argv, "--gym-packages"):
         front += ["--gym-packages", "sb3_maddpg"]
     return [*front, *argv]
 

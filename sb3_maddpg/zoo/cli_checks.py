@@ -11,6 +11,8 @@ import os
 import pathlib
 from collections.abc import Sequence
 
+from sb3_maddpg.zoo.argv import has_option, option_value
+
 #: rl-zoo3's options that take ``key:value`` tokens.
 PARAMS_FLAGS = ("-params", "--hyperparams", "--env-kwargs", "--eval-env-kwargs")
 #: rl-zoo3's options that take a count of env steps.
@@ -52,29 +54,27 @@ def check_params(argv: Sequence[str]) -> None:
 
 def check_steps(argv: Sequence[str]) -> None:
     """``-n`` is a whole number of env steps > 0 (rl-zoo3 takes ``-n -5`` as "the YAML's budget")."""
-    for flag in STEP_FLAGS:
-        if flag not in argv:
-            continue
-        index = argv.index(flag)
-        value = argv[index + 1] if index + 1 < len(argv) else ""
-        if not (value.isdigit() and int(value) > 0):
-            raise SystemExit(
-                f"sb3-maddpg: {flag} {value!r}: the number of env steps is a whole number > 0 (leave {flag} out "
-                "for the YAML entry's n_timesteps)."
-            )
+    if not has_option(argv, *STEP_FLAGS):
+        return
+    value = option_value(argv, *STEP_FLAGS) or ""
+    if not (value.isdigit() and int(value) > 0):
+        raise SystemExit(
+            f"sb3-maddpg: -n {value!r}: the number of env steps is a whole number > 0 (leave -n out "
+            "for the YAML entry's n_timesteps)."
+        )
 
 
 def check_output_folder(argv: Sequence[str]) -> None:
     """``record_video -o FOLDER``: the folder (or its nearest existing parent) is writable."""
-    for flag in ("-o", "--output-folder"):
-        if flag in argv and argv.index(flag) + 1 < len(argv):
-            folder = pathlib.Path(argv[argv.index(flag) + 1])
-            existing = next((path for path in (folder, *folder.parents) if path.exists()), pathlib.Path("."))
-            if not (existing.is_dir() and os.access(existing, os.W_OK | os.X_OK)):
-                raise SystemExit(
-                    f"sb3-maddpg: {flag} {folder}: {existing} is not a folder this user can write to; choose "
-                    "another output folder."
-                )
+    value = option_value(argv, "-o", "--output-folder")
+    if value is None:
+        return
+    folder = pathlib.Path(value)
+    existing = next((path for path in (folder, *folder.parents) if path.exists()), pathlib.Path("."))
+    if not (existing.is_dir() and os.access(existing, os.W_OK | os.X_OK)):
+        raise SystemExit(
+            f"sb3-maddpg: -o {folder}: {existing} is not a folder this user can write to; choose another output folder."
+        )
 
 
 def check_command_line(command: str, argv: Sequence[str]) -> None:
@@ -100,7 +100,7 @@ def choose_resume_checkpoint(argv: list[str], given: str | None, algo: str, log_
     from sb3_maddpg.zoo.cli import dashed_env_name
     from sb3_maddpg.zoo.registration import ZOO_ALGOS
 
-    seed_token = next((argv[i + 1] for i, token in enumerate(argv[:-1]) if token == "--seed"), None)
+    seed_token = option_value(argv, "--seed")
     if seed_token is not None and not seed_token.isdigit():
         raise SystemExit(f"sb3-maddpg: --seed {seed_token!r}: a seed is a whole number >= 0.")
     seed = None if seed_token is None else int(seed_token)
