@@ -17,6 +17,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from . import (
+    metrics,
     simple_adversary_v0,
     simple_crypto_v0,
     simple_push_v0,
@@ -95,12 +96,9 @@ class SimpleSpreadBatch(MPEBatch):
         return global_reward[:, None] * (1 - self._local_ratio) + local * self._local_ratio
 
     def measure(self) -> dict[str, np.ndarray]:
-        closest = _closest(self._landmark_distances(), axis=1)
-        return {
-            "landmark_distance": closest.sum(axis=1),
-            "occupied_landmarks": np.count_nonzero(closest < simple_spread_v0.CAPTURE_RADIUS, axis=1).astype(float),
-            "collisions_step": (np.count_nonzero(self._agent_collisions(), axis=(1, 2)) // 2).astype(float),
-        }
+        return metrics.spread_metrics(
+            self._landmark_distances(), self._agent_collisions(), simple_spread_v0.CAPTURE_RADIUS
+        )
 
     def is_terminal(self) -> np.ndarray | None:
         if not self._terminate:
@@ -163,7 +161,7 @@ class SimpleTagBatch(MPEBatch):
         return rewards
 
     def measure(self) -> dict[str, np.ndarray]:
-        return {"touches_step": self._touches().sum(axis=(1, 2)).astype(float)}
+        return metrics.tag_metrics(self._touches())
 
     def is_terminal(self) -> np.ndarray | None:
         if not self._terminate:
@@ -207,17 +205,13 @@ class SimpleSpeakerListenerBatch(MPEBatch):
 
     def measure(self) -> dict[str, np.ndarray]:
         world = self.world
-        distance = self.distances(self._listener_to_target())
-        target_size = world.size[self._target]
-        to_landmarks = self.distances(world.pos[:, self._landmarks] - world.pos[:, 1:2])
-        is_target = self._landmarks[None, :] == self._target[:, None]
-        nearest_other = np.where(is_target, np.inf, to_landmarks).min(axis=1)
-        return {
-            "target_distance": distance,
-            "target_reached": (distance < target_size).astype(float),
-            "target_touched": (distance < target_size + world.size[1]).astype(float),
-            "target_nearest": (distance < nearest_other).astype(float),
-        }
+        return metrics.speaker_listener_metrics(
+            world.pos[:, 1],
+            world.size[1],
+            world.pos[:, self._landmarks],
+            world.size[self._landmarks],
+            self._target - self.n_agents,
+        )
 
 
 class _GoalLandmarkBatch(MPEBatch):
@@ -286,11 +280,9 @@ class SimplePushBatch(_GoalLandmarkBatch):
         return rewards
 
     def measure(self) -> dict[str, np.ndarray]:
-        distances = self._goal_distances()
-        return {
-            "agent_goal_distance": distances[:, self._good].min(axis=1),
-            "adversary_goal_distance": distances[:, self._adversaries].min(axis=1),
-        }
+        pos = self.world.pos
+        goal = pos[np.arange(self.n_envs), self._goal]
+        return metrics.push_metrics(pos[:, self._good], pos[:, self._adversaries], goal)
 
 
 class SimpleAdversaryBatch(_GoalLandmarkBatch):
@@ -328,18 +320,10 @@ class SimpleAdversaryBatch(_GoalLandmarkBatch):
         return rewards
 
     def measure(self) -> dict[str, np.ndarray]:
-        distances = self._goal_distances()
-        good_distance = distances[:, self._good].min(axis=1)
-        adversary_distance = distances[:, self._adversaries].min(axis=1)
-        reach = self._reach[self._goal - self.n_agents]
-        to_landmarks = self.distances(self.relative(self._landmarks, self._good)).min(axis=1)
-        return {
-            "good_target_distance": good_distance,
-            "adversary_target_distance": adversary_distance,
-            "good_success": (good_distance < reach).astype(float),
-            "adversary_success": (adversary_distance < reach).astype(float),
-            "landmarks_covered": (to_landmarks < reach[:, None]).all(axis=1).astype(float),
-        }
+        pos, goal = self.world.pos, self._goal - self.n_agents
+        return metrics.adversary_metrics(
+            pos[:, self._good], pos[:, self._adversaries], pos[:, self._landmarks], goal, self._reach[goal]
+        )
 
 
 class SimpleCryptoBatch(MPEBatch):
@@ -371,16 +355,9 @@ class SimpleCryptoBatch(MPEBatch):
             ]
         )
 
-    def _errors(self) -> tuple[np.ndarray, np.ndarray]:
-        goal = self._goal_colour()
-        comm = self.world.comm
-        bob = np.square(comm[:, self._bob] - goal).sum(axis=1)
-        eve = np.square(comm[:, self._eve] - goal).sum(axis=1)
-        return bob, eve
-
     def rewards(self) -> np.ndarray:
-        bob, eve = self._errors()
-        comm = self.world.comm
+        comm, goal = self.world.comm, self._goal_colour()
+        bob, eve = metrics.squared_error(comm[:, self._bob], goal), metrics.squared_error(comm[:, self._eve], goal)
         # mpe2 skips an all-zero message (its term is 0).
         bob = np.where((comm[:, self._bob] == 0).all(axis=1), 0.0, bob)
         eve = np.where((comm[:, self._eve] == 0).all(axis=1), 0.0, eve)
@@ -389,22 +366,8 @@ class SimpleCryptoBatch(MPEBatch):
         return rewards
 
     def measure(self) -> dict[str, np.ndarray]:
-        bob_error, eve_error = self._errors()
         comm = self.world.comm
-        goal = self.goals[:, 0]
-        rows = np.arange(self.n_envs)
-
-        def correct(message: np.ndarray) -> np.ndarray:
-            at_goal = message[rows, goal]
-            others = np.where(np.arange(message.shape[1])[None, :] == goal[:, None], -np.inf, message)
-            return (at_goal > others.max(axis=1)).astype(float)
-
-        return {
-            "bob_correct": correct(comm[:, self._bob]),
-            "eve_correct": correct(comm[:, self._eve]),
-            "bob_error": bob_error,
-            "eve_error": eve_error,
-        }
+        return metrics.crypto_metrics(comm[:, self._bob], comm[:, self._eve], self._goal_colour(), self.goals[:, 0])
 
 
 __all__ = [

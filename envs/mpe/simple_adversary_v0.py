@@ -31,12 +31,13 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
+import numpy as np
 from mpe2 import simple_adversary_v3
 from pettingzoo.utils import parallel_to_aec
 from pettingzoo.utils.env import AECEnv
 
 from ._base import MetricTracker, MPEMetricsEnv, count_option, positions
-from .metrics import closest_distance, covered_landmarks
+from .metrics import adversary_metrics, batch_of_one
 
 #: An agent reaches a landmark when closer than this many landmark sizes (mpe2's unshaped reward).
 REACH_IN_SIZES = 2.0
@@ -52,18 +53,18 @@ class AdversaryMetrics(MetricTracker):
 
     def measure(self, world: Any) -> dict[str, float]:
         goal = world.agents[0].goal_a
-        reach = REACH_IN_SIZES * goal.size
+        goal_index = next(i for i, landmark in enumerate(world.landmarks) if landmark is goal)
         good = positions([agent for agent in world.agents if not agent.adversary])
         adversaries = positions([agent for agent in world.agents if agent.adversary])
-        good_distance = closest_distance(good, goal.state.p_pos)
-        adversary_distance = closest_distance(adversaries, goal.state.p_pos)
-        return {
-            "good_target_distance": good_distance,
-            "adversary_target_distance": adversary_distance,
-            "good_success": float(good_distance < reach),
-            "adversary_success": float(adversary_distance < reach),
-            "landmarks_covered": float(covered_landmarks(good, positions(world.landmarks), reach).all()),
-        }
+        return batch_of_one(
+            adversary_metrics(
+                good[None],
+                adversaries[None],
+                positions(world.landmarks)[None],
+                np.array([goal_index]),
+                np.array([REACH_IN_SIZES * goal.size]),
+            )
+        )
 
 
 class raw_env(MPEMetricsEnv):

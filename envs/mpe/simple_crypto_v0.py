@@ -37,7 +37,7 @@ from pettingzoo.utils import parallel_to_aec
 from pettingzoo.utils.env import AECEnv
 
 from ._base import MetricTracker, MPEMetricsEnv
-from .metrics import decoded_correctly, squared_error
+from .metrics import batch_of_one, crypto_metrics
 
 
 class CryptoMetrics(MetricTracker):
@@ -50,12 +50,14 @@ class CryptoMetrics(MetricTracker):
         goal_index = int(np.argmax(goal))
         bob = next(agent for agent in world.agents if not agent.adversary and not agent.speaker)
         eve = next(agent for agent in world.agents if agent.adversary)
-        return {
-            "bob_correct": float(decoded_correctly(bob.state.c, goal_index)),
-            "eve_correct": float(decoded_correctly(eve.state.c, goal_index)),
-            "bob_error": squared_error(bob.state.c, goal),
-            "eve_error": squared_error(eve.state.c, goal),
-        }
+        return batch_of_one(
+            crypto_metrics(
+                np.asarray(bob.state.c, dtype=np.float64)[None],
+                np.asarray(eve.state.c, dtype=np.float64)[None],
+                goal[None],
+                np.array([goal_index]),
+            )
+        )
 
 
 class raw_env(MPEMetricsEnv):

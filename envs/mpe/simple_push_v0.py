@@ -29,7 +29,7 @@ from pettingzoo.utils import parallel_to_aec
 from pettingzoo.utils.env import AECEnv
 
 from ._base import MetricTracker, MPEMetricsEnv, positions
-from .metrics import closest_distance
+from .metrics import batch_of_one, push_metrics
 
 
 class PushMetrics(MetricTracker):
@@ -44,10 +44,7 @@ class PushMetrics(MetricTracker):
         goal = world.agents[0].goal_a.state.p_pos
         good = [agent for agent in world.agents if not agent.adversary]
         adversaries = [agent for agent in world.agents if agent.adversary]
-        return {
-            "agent_goal_distance": closest_distance(positions(good), goal),
-            "adversary_goal_distance": closest_distance(positions(adversaries), goal),
-        }
+        return batch_of_one(push_metrics(positions(good)[None], positions(adversaries)[None], goal[None]))
 
 
 class raw_env(MPEMetricsEnv):

@@ -33,12 +33,13 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
+import numpy as np
 from mpe2 import simple_speaker_listener_v4
 from pettingzoo.utils import parallel_to_aec
 from pettingzoo.utils.env import AECEnv
 
-from ._base import MetricTracker, MPEMetricsEnv, positions
-from .metrics import closest_distance
+from ._base import MetricTracker, MPEMetricsEnv, positions, sizes
+from .metrics import batch_of_one, speaker_listener_metrics
 
 
 class SpeakerListenerMetrics(MetricTracker):
@@ -51,14 +52,16 @@ class SpeakerListenerMetrics(MetricTracker):
         speaker = world.agents[0]
         # mpe2 stores the task on the speaker: goal_a is the listener, goal_b the target landmark.
         listener, target = speaker.goal_a, speaker.goal_b
-        distance = closest_distance(positions([listener]), target.state.p_pos)
-        others = [landmark for landmark in world.landmarks if landmark is not target]
-        return {
-            "target_distance": distance,
-            "target_reached": float(distance < target.size),
-            "target_touched": float(distance < target.size + listener.size),
-            "target_nearest": float(distance < closest_distance(positions(others), listener.state.p_pos)),
-        }
+        target_index = next(i for i, landmark in enumerate(world.landmarks) if landmark is target)
+        return batch_of_one(
+            speaker_listener_metrics(
+                positions([listener]),
+                listener.size,
+                positions(world.landmarks)[None],
+                sizes(world.landmarks),
+                np.array([target_index]),
+            )
+        )
 
 
 class raw_env(MPEMetricsEnv):

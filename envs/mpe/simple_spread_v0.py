@@ -23,14 +23,13 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
-import numpy as np
 from mpe2 import simple_spread_v3
 from mpe2.simple_spread.simple_spread import Scenario
 from pettingzoo.utils import parallel_to_aec
 from pettingzoo.utils.env import AECEnv
 
 from ._base import MetricTracker, MPEMetricsEnv, count_option, positions, sizes
-from .metrics import closest_agent_distances, count_collisions_within
+from .metrics import batch_of_one, contacts_within, pairwise_distances, spread_metrics
 
 #: An agent closer than this to a landmark occupies it (mpe2's ``Scenario.CAPTURE_RADIUS``).
 CAPTURE_RADIUS = float(Scenario.CAPTURE_RADIUS)
@@ -43,13 +42,10 @@ class SpreadMetrics(MetricTracker):
     means: ClassVar[dict[str, str]] = {"landmark_distance": "landmark_distance_mean"}
 
     def measure(self, world: Any) -> dict[str, float]:
-        agent_pos = positions(world.agents)
-        closest = closest_agent_distances(agent_pos, positions(world.landmarks))
-        return {
-            "landmark_distance": float(closest.sum()),
-            "occupied_landmarks": float(np.count_nonzero(closest < CAPTURE_RADIUS)),
-            "collisions_step": float(count_collisions_within(agent_pos, sizes(world.agents))),
-        }
+        agent_pos = positions(world.agents)[None]
+        landmark_distances = pairwise_distances(agent_pos, positions(world.landmarks)[None])
+        contacts = contacts_within(agent_pos, sizes(world.agents))
+        return batch_of_one(spread_metrics(landmark_distances, contacts, CAPTURE_RADIUS))
 
 
 class raw_env(MPEMetricsEnv):

@@ -31,7 +31,7 @@ from pettingzoo.utils import parallel_to_aec
 from pettingzoo.utils.env import AECEnv
 
 from ._base import MetricTracker, MPEMetricsEnv, count_option, positions, sizes
-from .metrics import count_contacts_between
+from .metrics import batch_of_one, contacts_between, tag_metrics
 
 
 class TagMetrics(MetricTracker):
@@ -42,8 +42,8 @@ class TagMetrics(MetricTracker):
     def measure(self, world: Any) -> dict[str, float]:
         prey = [agent for agent in world.agents if not agent.adversary]
         predators = [agent for agent in world.agents if agent.adversary]
-        touches = count_contacts_between(positions(prey), sizes(prey), positions(predators), sizes(predators))
-        return {"touches_step": float(touches)}
+        touches = contacts_between(positions(prey)[None], sizes(prey), positions(predators)[None], sizes(predators))
+        return batch_of_one(tag_metrics(touches))
 
 
 class raw_env(MPEMetricsEnv):

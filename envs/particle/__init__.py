@@ -1,4 +1,8 @@
-"""Vectorised particle physics with mpe2's equations of motion and action encoding, reusable by any scenario."""
+"""Vectorised particle physics with mpe2's equations of motion and action encoding, reusable by any scenario.
+
+One physics: :class:`BatchedParticleWorld` steps ``n_envs`` worlds (the batched MPE), and
+:class:`ParticleWorld` is its batch of one (the drawing envs).
+"""
 
 from sb3_maddpg.envs.particle.actions import (
     DEFAULT_SENSITIVITY,
@@ -10,12 +14,14 @@ from sb3_maddpg.envs.particle.actions import (
     discrete_to_message,
     movement_action_space,
 )
+from sb3_maddpg.envs.particle.batch import BatchedParticleWorld
 from sb3_maddpg.envs.particle.world import ParticleWorld
 
 __all__ = [
     "DEFAULT_SENSITIVITY",
     "MOVES",
     "MOVE_DIM",
+    "BatchedParticleWorld",
     "ParticleWorld",
     "continuous_to_force",
     "continuous_to_message",

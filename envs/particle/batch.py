@@ -14,13 +14,20 @@ on the tested scenarios):
   ``d = sqrt(dx**2 + dy**2)``; ``a`` receives it and ``b`` its negative, where they move.
   Only pairs where both entities collide and one of them moves are computed (mpe2 evaluates
   the others and drops them). Each entity's forces are added up in mpe2's order (its action
-  force, then its partners in ascending index), as a sequential numpy reduction;
+  force, then its partners in ascending index), as a sequential numpy reduction. Two entities
+  at the same position push each other with zero force (mpe2 divides by their zero distance
+  and gets NaN);
 - integration: ``p += v * dt`` (the old velocity), ``v = v * (1 - damping)``,
   ``v += (f / m) * dt``, then the speed is capped at ``max_speed``; immovable entities stay;
 - communication: ``c = c_action + noise`` for agents that speak, zeros for silent ones.
 
 Noise (``u_noise``, ``c_noise``) is drawn from this world's generator (mpe2 draws it from
 numpy's global one); none of the MADDPG paper's scenarios has any.
+
+This is the package's only particle physics: :class:`~sb3_maddpg.envs.particle.world.ParticleWorld`,
+the one world of the drawing envs, is this batch with ``n_envs=1``. The world knows nothing about
+rewards, observations or action spaces: scenarios own those (see :mod:`sb3_maddpg.envs.particle.actions`
+for mpe2's action encoding).
 """
 
 from __future__ import annotations
@@ -30,11 +37,24 @@ from typing import Any
 import numpy as np
 
 from sb3_maddpg.envs.particle.actions import DEFAULT_SENSITIVITY
-from sb3_maddpg.envs.particle.world import ParticleWorld
 
-_per_entity = ParticleWorld._per_entity
+#: Distances below this count as this in the contact force's division: only coincident entities
+#: (distance 0, where the direction ``p_a - p_b`` is 0 too) reach it, and their force is then exactly 0.
+_MIN_DISTANCE = 1e-12
 #: Pairs whose scaled gap -(d - d_min) / k is below this push with less than 1e-18 (softplus(-40) is 4e-18).
 _FAR = -40.0
+#: Up to this many pairs (in all worlds) one logaddexp over all of them is faster than one over the near ones.
+_FEW_PAIRS = 256
+
+
+def _per_entity(value: Any, n: int, name: str, dtype: type) -> np.ndarray:
+    """A property of every entity (or agent): a scalar broadcast to ``(n,)``, or a copy of an ``(n,)`` array."""
+    array = np.asarray(value, dtype=dtype)
+    if array.ndim == 0:
+        return np.full(n, array, dtype=dtype)
+    if array.shape != (n,):
+        raise ValueError(f"{name} must be a scalar or an array of shape ({n},), got shape {array.shape}.")
+    return array.copy()
 
 
 def _index_or_slice(mask: np.ndarray) -> slice | np.ndarray:
@@ -95,10 +115,14 @@ class BatchedParticleWorld:
             raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}.")
         if n_agents < 0 or n_landmarks < 0 or n_agents + n_landmarks == 0:
             raise ValueError(f"A world needs at least one entity, got {n_agents} agents and {n_landmarks} landmarks.")
-        if dt <= 0 or not 0.0 <= damping <= 1.0 or contact_margin <= 0:
+        if dt <= 0:
+            raise ValueError(f"dt must be positive, got {dt}.")
+        if not 0.0 <= damping <= 1.0:
             raise ValueError(
-                f"Need dt > 0, damping in [0, 1] and contact_margin > 0, got {dt}, {damping}, {contact_margin}."
+                f"damping is a fraction of the velocity lost per step: it must be in [0, 1], got {damping}."
             )
+        if contact_margin <= 0:
+            raise ValueError(f"contact_margin must be positive, got {contact_margin}.")
         self.n_envs, self.n_agents, self.n_landmarks = int(n_envs), int(n_agents), int(n_landmarks)
         n = self.n_entities
         self.size = _per_entity(size, n, "size", float)
@@ -106,8 +130,10 @@ class BatchedParticleWorld:
         self.movable = _per_entity(np.arange(n) < n_agents if movable is None else movable, n, "movable", bool)
         self.collide = _per_entity(collide, n, "collide", bool)
         self.max_speed = _per_entity(max_speed, n, "max_speed", float)
-        if np.any(self.mass <= 0) or np.any(self.size < 0):
-            raise ValueError("Every entity's mass must be positive and its size non-negative.")
+        if np.any(self.mass <= 0):
+            raise ValueError("Every entity's mass must be positive.")
+        if np.any(self.size < 0):
+            raise ValueError("Entity sizes must be non-negative.")
         self.dim_c = int(dim_c)
         self.silent = _per_entity(silent, self.n_agents, "silent", bool)
         self.u_noise = _per_entity(u_noise, self.n_agents, "u_noise", float)
@@ -128,6 +154,7 @@ class BatchedParticleWorld:
         self._capped = _index_or_slice(capped) if capped.any() else None
         self._moving_are_agents = self.movable[: self.n_agents].all() and not self.movable[self.n_agents :].any()
         self._gather_moving = self._gather[:, self._moving]
+        self._moving_mass = self.mass[self._moving, None]
         if self._n_pairs:
             self._table = np.zeros((self.n_envs, 2 * self._n_pairs + n + 1, self.dim_p))
         self._speaking = ~self.silent[:, None]
@@ -156,6 +183,7 @@ class BatchedParticleWorld:
         ]
         self._pair_a = np.array([a for a, _ in pairs], dtype=np.intp)
         self._pair_b = np.array([b for _, b in pairs], dtype=np.intp)
+        self._pair_ends = np.concatenate([self._pair_a, self._pair_b])
         n_pairs = len(pairs)
         self._n_pairs = n_pairs
         self._dist_min = (self.size[self._pair_a] + self.size[self._pair_b]) if n_pairs else np.zeros(0)
@@ -176,27 +204,34 @@ class BatchedParticleWorld:
             self._gather[: len(column), i] = column
 
     # -- stepping -------------------------------------------------------------------------
-    def contact_forces(self) -> np.ndarray:
-        """The soft contact force of every colliding pair ``(a, b)`` on ``a``, ``(n_envs, n_pairs, 2)``."""
-        z = self.zpos
-        delta = np.take(z, self._pair_a, axis=1) - np.take(z, self._pair_b, axis=1)
-        dist = np.sqrt(np.square(delta.real) + np.square(delta.imag))
+    def contact_forces(self, out: np.ndarray | None = None) -> np.ndarray:
+        """The soft contact force of every colliding pair ``(a, b)`` on ``a``, ``(n_envs, n_pairs, 2)``.
+
+        :param out: where to write them (default: a new array)
+        """
+        ends = np.take(self.zpos, self._pair_ends, axis=1)  # both ends of every pair, in one gather
+        delta = ends[:, : self._n_pairs] - ends[:, self._n_pairs :]
+        components = delta.view(np.float64).reshape(*delta.shape, 2)
+        square = np.square(components)
+        dist = np.sqrt(square[..., 0] + square[..., 1])
         k = self.contact_margin
-        x = -(dist - self._dist_min) / k
+        x = (self._dist_min - dist) / k  # -(d - d_min) / k, to the bit (IEEE subtraction is antisymmetric)
         # logaddexp(0, x) = log1p(exp(x)) is below 4e-18 once x < -40 (apart by more than 40 margins): a
         # force under 1e-18 that mpe2 adds and that no state of ours would show. numpy's logaddexp is slow
         # (and exp of such x runs into subnormals), so it runs on the near pairs only; the far ones add 0.
-        softplus = np.zeros_like(x)
-        near = np.flatnonzero(x > _FAR)
-        if near.size:
-            softplus.reshape(-1)[near] = np.logaddexp(0, x.reshape(-1)[near])
+        if x.size <= _FEW_PAIRS:
+            # Gathering the near pairs costs more than it saves here: the far ones go in at -inf (exactly 0).
+            softplus = np.logaddexp(0, np.where(x > _FAR, x, -np.inf))
+        else:
+            softplus = np.zeros_like(x)
+            near = np.flatnonzero(x > _FAR)
+            if near.size:
+                softplus.reshape(-1)[near] = np.logaddexp(0, x.reshape(-1)[near])
         penetration = softplus * k
-        return (
-            self.contact_force
-            * delta.view(np.float64).reshape(*delta.shape, 2)
-            / dist[..., None]
-            * penetration[..., None]
-        )
+        # The guard leaves every distance mpe2 divides by as it is, so the forces keep mpe2's bits.
+        force = self.contact_force * components
+        force /= np.maximum(dist, _MIN_DISTANCE)[..., None]
+        return np.multiply(force, penetration[..., None], out=out)
 
     def step(self, u: np.ndarray, c: np.ndarray | None = None) -> None:
         """Advance every world by one time step.
@@ -209,11 +244,12 @@ class BatchedParticleWorld:
         if self._any_moving:
             force = self._forces(u)
             moving = self._moving
-            vel = self.vel[:, moving]
-            self.pos[:, moving] = self.pos[:, moving] + vel * self.dt
-            vel = vel * (1 - self.damping)
-            vel += (force / self.mass[moving, None]) * self.dt
-            self.vel[:, moving] = vel
+            pos, vel = self.pos[:, moving], self.vel[:, moving]  # views when the movable entities are contiguous
+            pos += vel * self.dt
+            vel *= 1 - self.damping
+            vel += (force / self._moving_mass) * self.dt
+            if not isinstance(moving, slice):
+                self.pos[:, moving], self.vel[:, moving] = pos, vel
             if self._capped is not None:
                 self._cap_speed()
         if self.dim_c and not self._all_silent:
@@ -228,10 +264,9 @@ class BatchedParticleWorld:
             full[:, : self.n_agents] = u
             return full[:, self._moving]
         pairs, n_agents = self._n_pairs, self.n_agents
-        pair = self.contact_forces()
         # The forces to add up, in a table whose zero columns (landmarks' action forces, the padding) stay zero.
         table = self._table
-        table[:, :pairs] = pair
+        pair = self.contact_forces(out=table[:, :pairs])
         np.negative(pair, out=table[:, pairs : 2 * pairs])
         table[:, 2 * pairs : 2 * pairs + n_agents] = u
         # (n_envs, depth, n_movable, 2), reduced over depth: numpy adds the slices one after another,

@@ -1,20 +1,9 @@
-"""A numpy-vectorised particle world with the equations of motion of the multi-agent particle envs.
+"""One particle world: the batch of one of :class:`~sb3_maddpg.envs.particle.batch.BatchedParticleWorld`.
 
-It reproduces ``mpe2._mpe_utils.core.World.step`` (MIT, Farama Foundation; originally OpenAI's
-multiagent-particle-envs) with every entity held in arrays, so one step costs a fixed number
-of numpy calls whatever the number of agents, instead of mpe2's Python loop over all pairs.
-
-Per step, for every movable entity ``i`` (agents first, then landmarks, as in mpe2):
-
-- force: ``f_i = u_i + noise_i + sum_{j != i} c * (p_i - p_j) / d_ij * k * softplus(-(d_ij - s_i - s_j) / k)``
-  with ``d_ij = |p_i - p_j|``, where ``u_i`` is the action force, ``c = contact_force``,
-  ``k = contact_margin``, ``s`` the sizes, and the sum runs over the entities that collide;
-- integration: ``p_i += v_i * dt`` (with the *old* velocity), ``v_i = v_i * (1 - damping) + f_i / m_i * dt``,
-  then the speed is capped at ``max_speed``;
-- communication: ``c_i = c_action_i + noise`` for agents that are not silent, else zeros.
-
-The world knows nothing about rewards, observations or actions spaces: scenarios own those
-(see :mod:`sb3_maddpg.envs.particle.actions` for mpe2's action encoding).
+The drawing envs step a single world with ``(n_entities, 2)`` arrays; the batched MPE steps
+``n_envs`` worlds with ``(n_envs, n_entities, 2)`` arrays. Both go through the same physics
+(the batch's, with ``n_envs=1`` here), so the two forms cannot drift apart; see
+:mod:`sb3_maddpg.envs.particle.batch` for the equations.
 """
 
 from __future__ import annotations
@@ -23,20 +12,20 @@ from typing import Any
 
 import numpy as np
 
-#: Distances below this count as this in the contact force's division (only zero separations reach it).
-_MIN_DISTANCE = 1e-12
+from sb3_maddpg.envs.particle.batch import BatchedParticleWorld
 
 
-def _to_complex(points: np.ndarray) -> np.ndarray:
-    """``(n, 2)`` float64 points as ``(n,)`` complex ``x + iy`` (a view when the array is contiguous)."""
-    return np.ascontiguousarray(points, dtype=np.float64).view(np.complex128)[:, 0]
+def _shared(name: str) -> property:
+    """A read-only property of the world, read from its batch (where the physics keeps it)."""
+    return property(lambda self: getattr(self.batch, name), doc=f"The batch's ``{name}``.")
 
 
 class ParticleWorld:
     """Positions, velocities and physical properties of agents and landmarks, stepped together.
 
     Entities ``0 .. n_agents - 1`` are the agents, the rest landmarks. Scalar properties are
-    broadcast to every entity; pass arrays to set them per entity.
+    broadcast to every entity; pass arrays to set them per entity. The properties are fixed at
+    construction (the batch builds its contact tables from them).
 
     :param n_agents: number of agents (entities that take actions)
     :param n_landmarks: number of landmarks
@@ -56,7 +45,24 @@ class ParticleWorld:
     :param rng: the generator for the noise terms (only drawn from when a noise is non-zero)
     """
 
-    dim_p = 2
+    dim_p = BatchedParticleWorld.dim_p
+
+    n_agents = _shared("n_agents")
+    n_landmarks = _shared("n_landmarks")
+    n_entities = _shared("n_entities")
+    size = _shared("size")
+    mass = _shared("mass")
+    movable = _shared("movable")
+    collide = _shared("collide")
+    max_speed = _shared("max_speed")
+    dim_c = _shared("dim_c")
+    silent = _shared("silent")
+    u_noise = _shared("u_noise")
+    c_noise = _shared("c_noise")
+    dt = _shared("dt")
+    damping = _shared("damping")
+    contact_force = _shared("contact_force")
+    contact_margin = _shared("contact_margin")
 
     def __init__(
         self,
@@ -77,109 +83,86 @@ class ParticleWorld:
         contact_margin: float = 1e-3,
         rng: np.random.Generator | None = None,
     ) -> None:
-        if n_agents < 0 or n_landmarks < 0 or n_agents + n_landmarks == 0:
-            raise ValueError(f"A world needs at least one entity, got {n_agents} agents and {n_landmarks} landmarks.")
-        if dt <= 0:
-            raise ValueError(f"dt must be positive, got {dt}.")
-        if not 0.0 <= damping <= 1.0:
-            raise ValueError(
-                f"damping is a fraction of the velocity lost per step: it must be in [0, 1], got {damping}."
-            )
-        if contact_margin <= 0:
-            raise ValueError(f"contact_margin must be positive, got {contact_margin}.")
-        self.n_agents = int(n_agents)
-        self.n_landmarks = int(n_landmarks)
-        n = self.n_entities
-        if movable is None:
-            movable = np.arange(n) < self.n_agents
-        self.size = self._per_entity(size, n, "size", float)
-        self.mass = self._per_entity(mass, n, "mass", float)
-        self.movable = self._per_entity(movable, n, "movable", bool)
-        self.collide = self._per_entity(collide, n, "collide", bool)
-        self.max_speed = self._per_entity(max_speed, n, "max_speed", float)
-        if np.any(self.mass <= 0):
-            raise ValueError("Every entity's mass must be positive.")
-        if np.any(self.size < 0):
-            raise ValueError("Entity sizes must be non-negative.")
-        self.dim_c = int(dim_c)
-        self.silent = self._per_entity(silent, self.n_agents, "silent", bool)
-        self.u_noise = self._per_entity(u_noise, self.n_agents, "u_noise", float)
-        self.c_noise = self._per_entity(c_noise, self.n_agents, "c_noise", float)
-        self.dt = float(dt)
-        self.damping = float(damping)
-        self.contact_force = float(contact_force)
-        self.contact_margin = float(contact_margin)
-        self.rng = rng if rng is not None else np.random.default_rng()
-        self.pos = np.zeros((n, self.dim_p), dtype=np.float64)
-        self.vel = np.zeros((n, self.dim_p), dtype=np.float64)
-        self.comm = np.zeros((self.n_agents, self.dim_c), dtype=np.float64)
-        self.refresh_properties()
+        self.batch = BatchedParticleWorld(
+            n_envs=1,
+            n_agents=n_agents,
+            n_landmarks=n_landmarks,
+            size=size,
+            mass=mass,
+            movable=movable,
+            collide=collide,
+            max_speed=max_speed,
+            dim_c=dim_c,
+            silent=silent,
+            u_noise=u_noise,
+            c_noise=c_noise,
+            dt=dt,
+            damping=damping,
+            contact_force=contact_force,
+            contact_margin=contact_margin,
+            rng=rng,
+        )
+
+    @classmethod
+    def of_batch(cls, batch: BatchedParticleWorld) -> ParticleWorld:
+        """The world of a batch of one (``batch.n_envs == 1``), sharing its state."""
+        if batch.n_envs != 1:
+            raise ValueError(f"A ParticleWorld is a batch of one world, got n_envs={batch.n_envs}.")
+        world = cls.__new__(cls)
+        world.batch = batch
+        return world
+
+    @classmethod
+    def from_mpe(cls, mpe_world: Any, rng: np.random.Generator | None = None) -> ParticleWorld:
+        """A world with the properties and state of an ``mpe2`` ``World`` (read by duck typing).
+
+        Scripted agents (``action_callback``) are not supported.
+        """
+        return cls.of_batch(BatchedParticleWorld.from_mpe(mpe_world, n_envs=1, rng=rng))
+
+    # -- state: views of the batch's only world ---------------------------------------------
+    @property
+    def rng(self) -> np.random.Generator:
+        """The generator of the noise terms."""
+        return self.batch.rng
+
+    @rng.setter
+    def rng(self, rng: np.random.Generator) -> None:
+        self.batch.rng = rng
 
     @property
-    def n_entities(self) -> int:
-        return self.n_agents + self.n_landmarks
+    def pos(self) -> np.ndarray:
+        """The positions ``(n_entities, 2)``, a view that the next :meth:`step` updates in place."""
+        return self.batch.pos[0]
+
+    @pos.setter
+    def pos(self, pos: np.ndarray) -> None:
+        # In place: the batch's complex view ``zpos`` must keep looking at the positions.
+        self.batch.pos[0] = pos
+
+    @property
+    def vel(self) -> np.ndarray:
+        """The velocities ``(n_entities, 2)``, a view that the next :meth:`step` updates in place."""
+        return self.batch.vel[0]
+
+    @vel.setter
+    def vel(self, vel: np.ndarray) -> None:
+        self.batch.vel[0] = vel
+
+    @property
+    def comm(self) -> np.ndarray:
+        """The agents' messages ``(n_agents, dim_c)``."""
+        return self.batch.comm[0]
 
     @property
     def agent_pos(self) -> np.ndarray:
         """A view of the agents' positions, ``(n_agents, 2)``."""
-        return self.pos[: self.n_agents]
+        return self.batch.pos[0, : self.n_agents]
 
     @property
     def agent_vel(self) -> np.ndarray:
         """A view of the agents' velocities, ``(n_agents, 2)``."""
-        return self.vel[: self.n_agents]
-
-    @staticmethod
-    def _per_entity(value: Any, n: int, name: str, dtype: type) -> np.ndarray:
-        array = np.asarray(value, dtype=dtype)
-        if array.ndim == 0:
-            return np.full(n, array, dtype=dtype)
-        if array.shape != (n,):
-            raise ValueError(f"{name} must be a scalar or an array of shape ({n},), got shape {array.shape}.")
-        return array.copy()
-
-    def refresh_properties(self) -> None:
-        """Recompute the cached index sets; call after changing ``size``, ``movable``, ``collide`` or ``max_speed``."""
-        self._colliders = np.flatnonzero(self.collide)
-        self._all_collide = len(self._colliders) == self.n_entities
-        self._collider_sizes = self.size[self._colliders]
-        self._dist_min = self._collider_sizes[:, None] + self._collider_sizes[None, :]
-        self._all_movable = bool(self.movable.all())
-        self._any_speed_cap = bool(np.isfinite(self.max_speed).any())
-        self._movable_mask = self.movable[:, None]
-
-    # -- forces ---------------------------------------------------------------------------
-    def collision_forces(self) -> np.ndarray:
-        """The soft contact force on every entity from every other colliding entity, ``(n_entities, 2)``.
-
-        mpe2 evaluates the softplus penetration for every colliding pair, touching or not (the
-        force is then tiny but not zero): we do the same so that positions match to rounding.
-        Positions are handled as complex numbers ``x + iy``, which halves the numpy calls.
-        """
-        idx = self._colliders
-        if idx.size < 2:
-            return np.zeros_like(self.pos)
-        p = self.pos if self._all_collide else self.pos[idx]
-        z = _to_complex(p)
-        delta = z[:, None] - z[None, :]  # delta[i, j] = p_i - p_j
-        dist = np.abs(delta)
-        k = self.contact_margin
-        penetration = np.logaddexp(0, (self._dist_min - dist) / k) * k
-        # Guard the division: the diagonal (and coincident entities, where mpe2 gives NaN) have
-        # delta = 0, so their force is exactly zero.
-        pair_force = delta * (self.contact_force * penetration / np.maximum(dist, _MIN_DISTANCE))
-        total = pair_force.sum(axis=1)
-        if self._all_collide:
-            return total.view(np.float64).reshape(-1, 2)
-        forces = np.zeros_like(self.pos)
-        forces[idx, 0] = total.real
-        forces[idx, 1] = total.imag
-        return forces
-
-    def _action_noise(self, scale: np.ndarray, shape: tuple[int, ...]) -> np.ndarray | float:
-        if not np.any(scale):
-            return 0.0
-        return self.rng.standard_normal(shape) * scale[:, None]
+        return self.batch.vel[0, : self.n_agents]
 
     # -- stepping -------------------------------------------------------------------------
     def step(self, u: np.ndarray, c: np.ndarray | None = None) -> None:
@@ -191,42 +174,17 @@ class ParticleWorld:
         u = np.asarray(u, dtype=np.float64)
         if u.shape != (self.n_agents, self.dim_p):
             raise ValueError(f"Expected action forces of shape {(self.n_agents, self.dim_p)}, got {u.shape}.")
-        force = self.collision_forces()
-        action_force = u + self._action_noise(self.u_noise, u.shape)
-        force[: self.n_agents] += np.where(self.movable[: self.n_agents, None], action_force, 0.0)
-        self._integrate(force)
-        self._update_comm(c)
-
-    def _integrate(self, force: np.ndarray) -> None:
-        new_pos = self.pos + self.vel * self.dt
-        new_vel = self.vel * (1 - self.damping)
-        new_vel += (force / self.mass[:, None]) * self.dt
-        if self._any_speed_cap:
-            speed = np.sqrt(np.square(new_vel[:, 0]) + np.square(new_vel[:, 1]))
-            too_fast = speed > self.max_speed
-            if too_fast.any():
-                capped = new_vel / np.where(too_fast, speed, 1.0)[:, None] * self.max_speed[:, None]
-                new_vel = np.where(too_fast[:, None], capped, new_vel)
-        if self._all_movable:
-            self.pos, self.vel = new_pos, new_vel
-        else:
-            self.pos = np.where(self._movable_mask, new_pos, self.pos)
-            self.vel = np.where(self._movable_mask, new_vel, self.vel)
-
-    def _update_comm(self, c: np.ndarray | None) -> None:
-        if self.dim_c == 0:
-            return
-        if c is None:
-            c = np.zeros((self.n_agents, self.dim_c))
-        c = np.asarray(c, dtype=np.float64)
-        if c.shape != (self.n_agents, self.dim_c):
-            raise ValueError(f"Expected messages of shape {(self.n_agents, self.dim_c)}, got {c.shape}.")
-        self.comm = np.where(self.silent[:, None], 0.0, c + self._action_noise(self.c_noise, c.shape))
+        if c is not None:
+            c = np.asarray(c, dtype=np.float64)
+            if c.shape != (self.n_agents, self.dim_c):
+                raise ValueError(f"Expected messages of shape {(self.n_agents, self.dim_c)}, got {c.shape}.")
+            c = c[None]
+        self.batch.step(u[None], c)
 
     # -- queries --------------------------------------------------------------------------
     def agent_distances(self) -> np.ndarray:
         """Pairwise distances between agents, ``(n_agents, n_agents)``."""
-        z = _to_complex(self.agent_pos)
+        z = self.batch.zpos[0, : self.n_agents]
         return np.abs(z[:, None] - z[None, :])
 
     def agent_collisions(self, distances: np.ndarray | None = None) -> np.ndarray:
@@ -241,38 +199,3 @@ class ParticleWorld:
         touching = distances < s[:, None] + s[None, :]
         np.fill_diagonal(touching, False)
         return touching
-
-    # -- interoperability with mpe2 -------------------------------------------------------
-    @classmethod
-    def from_mpe(cls, mpe_world: Any, rng: np.random.Generator | None = None) -> ParticleWorld:
-        """Build a world with the properties and state of an ``mpe2`` ``World`` (read by duck typing).
-
-        Scripted agents (``action_callback``) are not supported: step them yourself.
-        """
-        entities = list(mpe_world.agents) + list(mpe_world.landmarks)
-        agents = list(mpe_world.agents)
-
-        def speed(e: Any) -> float:
-            return np.inf if e.max_speed is None else float(e.max_speed)
-
-        world = cls(
-            n_agents=len(agents),
-            n_landmarks=len(mpe_world.landmarks),
-            size=np.array([e.size for e in entities]),
-            mass=np.array([e.mass for e in entities]),
-            movable=np.array([e.movable for e in entities]),
-            collide=np.array([e.collide for e in entities]),
-            max_speed=np.array([speed(e) for e in entities]),
-            dim_c=mpe_world.dim_c,
-            silent=np.array([a.silent for a in agents]),
-            u_noise=np.array([a.u_noise or 0.0 for a in agents]),
-            c_noise=np.array([a.c_noise or 0.0 for a in agents]),
-            dt=mpe_world.dt,
-            damping=mpe_world.damping,
-            contact_force=mpe_world.contact_force,
-            contact_margin=mpe_world.contact_margin,
-            rng=rng,
-        )
-        world.pos = np.array([e.state.p_pos for e in entities], dtype=np.float64)
-        world.vel = np.array([e.state.p_vel for e in entities], dtype=np.float64)
-        return world

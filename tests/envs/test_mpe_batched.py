@@ -206,3 +206,22 @@ def test_message_noise_is_drawn_per_world() -> None:
     assert world.comm[:, 0].mean() == pytest.approx(1.0, abs=0.03)
     assert world.comm[:, 0].std() == pytest.approx(0.2, abs=0.02)
     np.testing.assert_array_equal(world.comm[:, 1], 0.0)  # silent
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_single_and_batched_metrics_are_one_computation(name: str) -> None:
+    """The single env measures a batch's world (loaded into it) to the batch's bits: both call envs.mpe.metrics."""
+    import sb3_maddpg.envs.mpe.batched as batched_module
+
+    batch_class = getattr(batched_module, f"{name.removesuffix('-v0')}Batch")
+    batch = batch_class(n_envs=4)
+    batch.reset(seeds=[0, 1, 2, 3])
+    rng = np.random.default_rng(1)
+    env = batch.reference
+    for _ in range(30):
+        batch.step(rng.uniform(0.0, 1.0, (batch.n_envs, *batch.action_space.shape)).astype(np.float32))
+        values = batch.measure()
+        for index in range(batch.n_envs):
+            single = env.tracker.measure(batch.load_into(env, index).world)
+            assert single.keys() == values.keys()
+            assert all(single[key] == values[key][index] for key in single), (index, single)

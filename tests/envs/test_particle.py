@@ -1,4 +1,4 @@
-"""The vectorised particle world against mpe2's physics, and its action encoding."""
+"""The vectorised particle world against mpe2's physics, its single and batched forms, and its action encoding."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from sb3_maddpg.envs.particle import (
     discrete_to_message,
     movement_action_space,
 )
+from sb3_maddpg.envs.particle.batch import BatchedParticleWorld
 
 mpe2 = pytest.importorskip("mpe2")
 
@@ -105,6 +106,53 @@ def test_coincident_agents_get_no_nan() -> None:
     world = ParticleWorld(n_agents=2)
     world.step(np.zeros((2, 2)))
     assert np.isfinite(world.pos).all() and np.isfinite(world.vel).all()
+
+
+@pytest.mark.parametrize("form", ["single", "batched"])
+def test_coincident_entities_get_finite_forces(form: str) -> None:
+    """Two entities at the same (non-zero) position push each other with exactly zero force, in both forms.
+
+    mpe2 divides by their zero distance (NaN); the one contact force guards it, and a third
+    entity nearby still pushes both as it would without the guard.
+    """
+    pos = np.array([[0.3, -0.2], [0.3, -0.2], [0.36, -0.2]])
+    if form == "single":
+        world = ParticleWorld(n_agents=3)
+        world.pos = pos
+        batch = world.batch
+    else:
+        batch = BatchedParticleWorld(n_envs=4, n_agents=3)
+        batch.pos[:] = pos
+    forces = batch.contact_forces()  # pairs (0, 1), (0, 2), (1, 2)
+    assert np.isfinite(forces).all()
+    np.testing.assert_array_equal(forces[:, 0], 0.0)
+    np.testing.assert_array_equal(forces[:, 1], forces[:, 2])
+    assert (forces[:, 1, 0] < 0.0).all(), "the third entity must still push the coincident two (to -x)"
+    for _ in range(3):
+        if form == "single":
+            world.step(np.zeros((3, 2)))
+        else:
+            batch.step(np.zeros((4, 3, 2)))
+        assert np.isfinite(batch.pos).all() and np.isfinite(batch.vel).all()
+    np.testing.assert_array_equal(batch.pos[:, 0], batch.pos[:, 1])  # pushed alike, they stay together
+
+
+def test_single_world_is_the_batch_of_one() -> None:
+    """ParticleWorld steps through BatchedParticleWorld: the same state, bit for bit, and views of it."""
+    rng = np.random.default_rng(5)
+    kwargs = {"n_agents": 4, "n_landmarks": 2, "size": 0.2, "max_speed": np.array([0.5, 1, 2, np.inf, 1, 1])}
+    single, batch = ParticleWorld(**kwargs), BatchedParticleWorld(n_envs=3, **kwargs)
+    start = rng.uniform(-0.3, 0.3, (6, 2))
+    single.pos = start
+    batch.pos[:] = start
+    for _ in range(20):
+        u = rng.uniform(-5, 5, (4, 2))
+        single.step(u)
+        batch.step(np.repeat(u[None], 3, axis=0))
+        for k in range(3):
+            np.testing.assert_array_equal(single.pos, batch.pos[k])
+            np.testing.assert_array_equal(single.vel, batch.vel[k])
+    assert np.shares_memory(single.pos, single.batch.pos)
 
 
 def test_action_noise_uses_the_world_generator() -> None:
