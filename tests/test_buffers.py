@@ -120,7 +120,7 @@ def test_a_sample_without_the_team_fields_draws_the_same_transitions(optimize_me
 @pytest.mark.parametrize("handle_timeout_termination", [True, False])
 def test_a_batched_step_is_stored_as_its_info_dicts_would_be(env_id, handle_timeout_termination):
     from sb3_maddpg import make_vec_env
-    from sb3_maddpg.common.buffers import BatchedInfos
+    from sb3_maddpg.common.vec_env import BatchedInfos
 
     venv = make_vec_env(env_id, n_envs=3, seed=0, env_kwargs=dict(max_cycles=7))  # episodes end within the test
     venv.action_space.seed(0)
@@ -149,3 +149,69 @@ def test_a_batched_step_is_stored_as_its_info_dicts_would_be(env_id, handle_time
     for name in stored:
         np.testing.assert_array_equal(getattr(buffers[0], name), getattr(buffers[1], name), err_msg=name)
     assert buffers[0].agent_rewards[:20].any() or buffers[0].states[:20].any()  # the rover's rewards are sparse
+
+
+@pytest.mark.parametrize("env_id", ["sb3_maddpg/RoverDomain-v0", "sb3_maddpg/SimpleTag-v0"])
+def test_a_batched_step_given_as_arrays_is_stored_as_its_info_dicts(env_id):
+    from sb3_maddpg import make_vec_env
+    from sb3_maddpg.common.vec_env import BatchedInfos
+
+    venv = make_vec_env(env_id, n_envs=3, seed=0, env_kwargs=dict(max_cycles=7))
+    venv.action_space.seed(0)
+    state_dim = venv.agent_spec.state_dim
+    buffers = [
+        MultiAgentReplayBuffer(600, venv.observation_space, venv.action_space, n_envs=3, state_dim=state_dim)
+        for _ in range(2)
+    ]
+    obs = venv.reset()
+    for _ in range(20):
+        actions = np.stack([venv.action_space.sample() for _ in range(3)])
+        next_obs, rewards, dones, infos = venv.step(actions)
+        assert isinstance(infos, BatchedInfos)
+        buffers[0].add(obs, next_obs, actions, rewards, dones, infos, agent_arrays=infos.arrays)
+        buffers[1].add(obs, next_obs, actions, rewards, dones, list(infos))  # read dict by dict
+        obs = next_obs
+    stored = ["agent_rewards", "agent_dones", "dones", "timeouts", *(["states", "next_states"] if state_dim else [])]
+    for name in stored:
+        np.testing.assert_array_equal(getattr(buffers[0], name), getattr(buffers[1], name), err_msg=name)
+
+
+def test_arrays_of_other_envs_or_agents_are_refused():
+    from sb3_maddpg.common.buffers import AgentStepArrays
+
+    buffer = MultiAgentReplayBuffer(10, OBS, ACT, device="cpu", n_envs=2)
+    obs = np.zeros((2, 3, 4), np.float32)
+    arrays = AgentStepArrays(np.zeros((2, 2), np.float32), np.zeros((2, 2), bool), np.zeros(2, bool))
+    with pytest.raises(ValueError, match=r"shape \(2, 2\).*stores \(2, 3\)"):
+        buffer.add(obs, obs, np.zeros((2, 6)), np.zeros(2), np.zeros(2), [{}, {}], agent_arrays=arrays)
+    with pytest.raises(ValueError, match="got 1 info dicts; this buffer stores 2 envs"):
+        buffer.add(obs, obs, np.zeros((2, 6)), np.zeros(2), np.zeros(2), [_info([0, 0, 0], [False] * 3)])
+
+
+def test_sub_policies_are_an_argument_of_add_exactly_with_ensembles():
+    infos = [_info([1, 2, 3], [False] * 3)]
+    obs = np.zeros((1, 3, 4), np.float32)
+    ensemble = MultiAgentReplayBuffer(10, OBS, ACT, device="cpu", n_sub_policies=3)
+    ensemble.add(obs, obs, np.zeros((1, 6)), np.zeros(1), np.zeros(1), infos, sub_policies=np.array([[2, 0, 1]]))
+    assert ensemble.sample(1).sub_policies.tolist() == [[2, 0, 1]]
+    with pytest.raises(ValueError, match="takes sub_policies.*exactly when n_sub_policies > 1"):
+        ensemble.add(obs, obs, np.zeros((1, 6)), np.zeros(1), np.zeros(1), infos)
+    single = MultiAgentReplayBuffer(10, OBS, ACT, device="cpu")
+    with pytest.raises(ValueError, match="takes sub_policies"):
+        single.add(obs, obs, np.zeros((1, 6)), np.zeros(1), np.zeros(1), infos, sub_policies=np.zeros((1, 3), int))
+
+
+@pytest.mark.parametrize("n_sub_policies", [1, 2])
+def test_a_buffer_file_of_an_earlier_version_loads_without_its_current_sub_policies(tmp_path, n_sub_policies):
+    from sb3_maddpg.common.persistence import read_replay_buffer, write_replay_buffer
+
+    buffer = MultiAgentReplayBuffer(10, OBS, ACT, device="cpu", n_sub_policies=n_sub_policies)
+    sub_policies = np.ones((1, 3), np.int64) if n_sub_policies > 1 else None
+    obs = np.zeros((1, 3, 4), np.float32)
+    buffer.add(obs, obs, np.zeros((1, 6)), np.zeros(1), np.zeros(1), [_info([1, 2, 3], [False] * 3)], sub_policies)
+    # Earlier versions kept the acting sub-policies on the buffer (None, or the last add's array), and saved them.
+    buffer.current_sub_policies = sub_policies
+    write_replay_buffer(buffer, tmp_path / "buffer.pkl")
+    loaded, _ = read_replay_buffer(tmp_path / "buffer.pkl")
+    assert "current_sub_policies" not in vars(loaded) and loaded.size() == 1
+    np.testing.assert_array_equal(loaded.agent_rewards[0], [[1, 2, 3]])

@@ -63,7 +63,7 @@ def test_save_load_round_trip(tmp_path, algo, continuous):
 def test_loading_to_predict_allocates_no_full_replay_buffer(tmp_path):
     MADDPG("MlpPolicy", SPREAD, **FAST).save(tmp_path / "m")
     predict_only = MADDPG.load(tmp_path / "m")
-    assert predict_only.replay_buffer.buffer_size == 1
+    assert predict_only.replay_buffer is None  # made once, when the model is given an env to train on
     predict_only.set_env(gym.make(SPREAD))
     predict_only.learn(60)
     assert predict_only.replay_buffer.buffer_size == 2000 and predict_only.replay_buffer.size() == 60

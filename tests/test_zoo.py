@@ -304,7 +304,7 @@ def test_playback_loads_without_a_training_size_buffer(trained):
     _, first, _ = trained
     loader = registration._PlaybackLoader(MADDPG)
     model = loader.load(first / f"{DASHED}.zip")
-    assert type(model) is MADDPG and model.replay_buffer.buffer_size == 1
+    assert type(model) is MADDPG and model.replay_buffer is None  # no env: nothing to store
     # enjoy loads with an env: without the playback loader that reserves the training-size buffer.
     assert MADDPG.load(first / f"{DASHED}.zip", env=gym.make(ENV)).replay_buffer.buffer_size == 2000
     assert loader.load(first / f"{DASHED}.zip", env=gym.make(ENV)).replay_buffer.buffer_size == 1

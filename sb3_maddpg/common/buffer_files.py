@@ -167,6 +167,8 @@ def read_buffer_arrays(
     expected, reference = expected_arrays(buffer_class, attributes, metadata, source)
     members = {name[: -len(".npy")]: name for name in archive.namelist() if name.endswith(".npy")}
     members.pop(BUFFER_METADATA, None)
+    for name in getattr(buffer_class, "retired_attributes", ()):  # kept by earlier versions only: not read
+        members.pop(name, None)
     missing = sorted(set(expected) - set(members))
     if missing:
         _fail(source, f"it lacks the arrays {missing} that a {buffer_class.__name__} of its options holds")
@@ -263,7 +265,10 @@ def read_buffer_file(file: Any, source: str) -> tuple[ReplayBuffer, dict[str, An
             buffer_class = resolve_class(str(metadata.get("class")))
             if not issubclass(buffer_class, ReplayBuffer):
                 _fail(source, f"it names {metadata['class']!r}, which is not a replay buffer class")
-            attributes = {name: from_plain(value) for name, value in metadata["attributes"].items()}
+            retired = getattr(buffer_class, "retired_attributes", ())
+            attributes = {
+                name: from_plain(value) for name, value in metadata["attributes"].items() if name not in retired
+            }
             arrays, _ = read_buffer_arrays(archive, buffer_class, attributes, metadata, source)
     except (zipfile.BadZipFile, EOFError, OSError, KeyError, TypeError) as error:
         raise ValueError(f"{source} is not a readable replay buffer (truncated or corrupt: {error}).") from error

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 import torch as th
@@ -33,34 +33,20 @@ class MultiAgentReplayBufferSamples(NamedTuple):
     agent_alive: th.Tensor | None = None  # (B, N) float: 1 where the agent took part in the step; None: all did
 
 
-class BatchedInfos(list):
-    """SB3's list of per-env info dicts that also holds their per-agent values as ``(n_envs, ...)`` arrays.
+class AgentStepArrays(NamedTuple):
+    """One step of every env's per-agent values as ``(n_envs, ...)`` arrays: what
+    :meth:`MultiAgentReplayBuffer.add` reads from the info dicts, given in a few arrays instead.
 
-    :class:`~sb3_maddpg.common.vec_env.BatchedVecEnv` returns its infos as one, so that
-    :meth:`MultiAgentReplayBuffer.add` stores a step of every world in a few array writes, not in a
-    loop over the worlds. The dicts hold rows of these arrays. A wrapper that builds a new list of
-    infos (``VecMonitor`` does) passes on a plain list, which the buffer reads dict by dict.
-
-    :param infos: the info dicts, one per env
-    :param agent_rewards: ``(n_envs, N)`` each agent's reward
-    :param agent_terminations: ``(n_envs, N)`` each agent's termination
-    :param truncated: ``(n_envs,)`` ``info["TimeLimit.truncated"]``
-    :param states: ``(n_envs, state_dim)`` ``info["state"]``, when the env has a global state
-    :param next_states: ``(n_envs, state_dim)`` ``info["next_state"]``
+    :class:`~sb3_maddpg.common.vec_env.BatchedVecEnv` returns them with its infos
+    (:class:`~sb3_maddpg.common.vec_env.BatchedInfos`), so that a step of every world is stored in a few
+    array writes, not in a loop over the worlds.
     """
 
-    def __init__(
-        self,
-        infos: list[dict[str, Any]],
-        agent_rewards: np.ndarray,
-        agent_terminations: np.ndarray,
-        truncated: np.ndarray,
-        states: np.ndarray | None = None,
-        next_states: np.ndarray | None = None,
-    ) -> None:
-        super().__init__(infos)
-        self.agent_rewards, self.agent_terminations, self.truncated = agent_rewards, agent_terminations, truncated
-        self.states, self.next_states = states, next_states
+    agent_rewards: np.ndarray  # (n_envs, N) each agent's reward, info["agent_rewards"]
+    agent_terminations: np.ndarray  # (n_envs, N) bool, info["agent_terminations"]
+    truncated: np.ndarray  # (n_envs,) bool, info["TimeLimit.truncated"]
+    states: np.ndarray | None = None  # (n_envs, state_dim) info["state"], when the env has a global state
+    next_states: np.ndarray | None = None  # (n_envs, state_dim) info["next_state"]
 
 
 class MultiAgentReplayBuffer(ReplayBuffer):
@@ -83,10 +69,13 @@ class MultiAgentReplayBuffer(ReplayBuffer):
     :param state_dim: size of the env's global state to store from ``info["state"]`` /
         ``info["next_state"]``; ``None`` stores none
     :param n_sub_policies: with policy ensembles (``> 1``), also store which sub-policy each
-        agent acted with: the algorithm sets :attr:`current_sub_policies` (``(n_envs, N)``)
-        before each ``add``. Sampling stays uniform over the buffer, so the transitions of one
-        sub-policy are a uniform sample of that sub-policy's own replay data.
+        agent acted with (``add``'s ``sub_policies``). Sampling stays uniform over the buffer, so the
+        transitions of one sub-policy are a uniform sample of that sub-policy's own replay data.
     """
+
+    #: Attributes that buffer files of earlier versions hold and this class no longer keeps: a file is read without
+    #: them (``current_sub_policies``: the acting sub-policies are an argument of :meth:`add` now).
+    retired_attributes: ClassVar[tuple[str, ...]] = ("current_sub_policies",)
 
     def __init__(
         self,
@@ -127,8 +116,6 @@ class MultiAgentReplayBuffer(ReplayBuffer):
             self.states = np.zeros((self.buffer_size, self.n_envs, state_dim), dtype=np.float32)
             self.next_states = np.zeros((self.buffer_size, self.n_envs, state_dim), dtype=np.float32)
         self.n_sub_policies = int(n_sub_policies)
-        #: ``(n_envs, N)``: the sub-policies that chose the actions of the next ``add`` (ensembles only).
-        self.current_sub_policies: np.ndarray | None = None
         if self.n_sub_policies > 1:
             self.sub_policies = np.zeros((self.buffer_size, self.n_envs, self.n_agents), dtype=np.int16)
         #: ``(buffer_size, n_envs, N)`` bool, ``info["agent_alive"]``: whether each agent took part in the step
@@ -144,36 +131,54 @@ class MultiAgentReplayBuffer(ReplayBuffer):
         reward: np.ndarray,
         done: np.ndarray,
         infos: list[dict[str, Any]],
+        sub_policies: np.ndarray | None = None,
+        agent_arrays: AgentStepArrays | None = None,
     ) -> None:
-        if isinstance(infos, BatchedInfos):
-            self._add_agent_values(infos, done)
-        else:
+        """SB3's ``add``, with each agent's reward and termination (and the global states).
+
+        :param sub_policies: ``(n_envs, N)`` the sub-policy each agent acted with; required with
+            ``n_sub_policies > 1``, refused without
+        :param agent_arrays: the per-agent values of every env as arrays (a
+            :class:`~sb3_maddpg.common.vec_env.BatchedInfos`' ``arrays``); ``None``: read from each of
+            ``infos``, as any ``VecEnv`` of single envs gives them
+        """
+        if agent_arrays is None:
             self._add_agent_values_per_env(infos, reward, done)
-        if self.n_sub_policies > 1:
-            if self.current_sub_policies is None:
-                raise RuntimeError(
-                    "This buffer keeps sub-policy indices (n_sub_policies > 1): set buffer.current_sub_policies "
-                    "to the (n_envs, n_agents) indices that acted before add(); MADDPG does this itself."
-                )
-            self.sub_policies[self.pos] = self.current_sub_policies
+        else:
+            self._add_agent_values(agent_arrays, done)
+        if (sub_policies is None) != (self.n_sub_policies == 1):
+            raise ValueError(
+                f"This buffer keeps {self.n_sub_policies} sub-policies per agent: add() takes sub_policies, the "
+                "(n_envs, n_agents) indices that acted, exactly when n_sub_policies > 1 (MADDPG passes them)."
+            )
+        if sub_policies is not None:
+            self.sub_policies[self.pos] = sub_policies
         super().add(obs, next_obs, action, reward, done, infos)
 
-    def _add_agent_values(self, infos: BatchedInfos, done: np.ndarray) -> None:
-        """Each agent's reward and termination (and the states) of every env, from the batch's arrays."""
+    def _add_agent_values(self, arrays: AgentStepArrays, done: np.ndarray) -> None:
+        """Each agent's reward and termination (and the states) of every env, from the step's arrays."""
+        expected = (self.n_envs, self.n_agents)
+        if arrays.agent_rewards.shape != expected or arrays.agent_terminations.shape != expected:
+            raise ValueError(
+                f"agent_arrays hold rewards of shape {arrays.agent_rewards.shape} and terminations of shape "
+                f"{arrays.agent_terminations.shape}; this buffer stores {expected} (n_envs, n_agents) per step."
+            )
         # The episode ended without a time limit: a termination, whatever the per-agent flags say
         # (an outer wrapper may end it); a time limit ends nothing unless timeouts are not handled.
         ended = np.asarray(done, dtype=bool)
-        team_terminated = ended & ~infos.truncated if self.handle_timeout_termination else ended
-        self.agent_rewards[self.pos] = infos.agent_rewards
-        self.agent_dones[self.pos] = infos.agent_terminations | team_terminated[:, None]
+        team_terminated = ended & ~arrays.truncated if self.handle_timeout_termination else ended
+        self.agent_rewards[self.pos] = arrays.agent_rewards
+        self.agent_dones[self.pos] = arrays.agent_terminations | team_terminated[:, None]
         if self.state_dim is not None:
-            self.states[self.pos] = infos.states
-            self.next_states[self.pos] = infos.next_states
+            self.states[self.pos] = arrays.states
+            self.next_states[self.pos] = arrays.next_states
         if getattr(self, "agent_alive", None) is not None:  # the batched envs' agents all play to the end
             self.agent_alive[self.pos] = True
 
     def _add_agent_values_per_env(self, infos: list[dict[str, Any]], reward: np.ndarray, done: np.ndarray) -> None:
         """The same from the info dicts of any VecEnv, one env at a time."""
+        if len(infos) != self.n_envs:
+            raise ValueError(f"add() got {len(infos)} info dicts; this buffer stores {self.n_envs} envs per step.")
         pos = self.pos
         for env_idx, info in enumerate(infos):
             truncated = self.handle_timeout_termination and info.get("TimeLimit.truncated", False)
@@ -208,14 +213,19 @@ class MultiAgentReplayBuffer(ReplayBuffer):
         :param env: the ``VecNormalize`` whose statistics normalise observations and rewards
         :param team: also the team's ``rewards`` and ``dones`` (``False``: ``None``, less work per update)
         """
-        # SB3's sample draws the indices and calls _get_samples, which reads this flag; it is never kept.
-        self._sample_team = team
-        try:
-            return super().sample(batch_size, env)
-        finally:
-            del self._sample_team
+        # SB3's draw (ReplayBuffer.sample), from the global generator that the algorithm's `seed` sets.
+        if not self.optimize_memory_usage:
+            batch_inds = np.random.randint(0, self.buffer_size if self.full else self.pos, size=batch_size)  # noqa: NPY002
+        elif self.full:
+            # One array holds obs and next_obs: index pos holds no valid transition.
+            batch_inds = (np.random.randint(1, self.buffer_size, size=batch_size) + self.pos) % self.buffer_size  # noqa: NPY002
+        else:
+            batch_inds = np.random.randint(0, self.pos, size=batch_size)  # noqa: NPY002
+        return self._get_samples(batch_inds, env, team)
 
-    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> MultiAgentReplayBufferSamples:
+    def _get_samples(
+        self, batch_inds: np.ndarray, env: VecNormalize | None = None, team: bool = True
+    ) -> MultiAgentReplayBufferSamples:
         # Re-implemented whole: SB3 draws the env indices inside, and every extra array needs the same ones.
         # The global generator, as in SB3: its seed is set by the algorithm's `seed`.
         env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))  # noqa: NPY002
@@ -228,7 +238,7 @@ class MultiAgentReplayBuffer(ReplayBuffer):
             check_reward_scale(self.rewards[batch_inds, env_indices], self.agent_rewards[batch_inds, env_indices])
         observations = self._normalize_obs(self.observations[batch_inds, env_indices], env)
         dones = rewards = None
-        if getattr(self, "_sample_team", True):
+        if team:
             dones = (self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])).reshape(-1, 1)
             rewards = self._normalize_reward(self.rewards[batch_inds, env_indices].reshape(-1, 1), env)
         data = (

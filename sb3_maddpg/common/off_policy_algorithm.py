@@ -4,9 +4,9 @@
 as SB3's TD3 subclasses ``OffPolicyAlgorithm``. It adds what a joint env asks of the loop, and
 nothing of the update:
 
-- the agents' spec, read from the env (:class:`~sb3_maddpg.envs.AgentSpec`);
+- the agents' spec, read from the env (:class:`~sb3_maddpg.envs.AgentSpec`), and a replay buffer made once it has one;
 - each agent's return and the task metrics in the rollout logs;
-- a NaN or inf guard where transitions reach the replay buffer;
+- a NaN or inf guard where transitions reach the replay buffer, which is given each step's per-agent arrays;
 - the rollout's action selection without ``predict``'s per-step checks;
 - policy ensembles: the sub-policy each agent acts with, drawn at every episode start;
 - atomic ``save`` with plain-data forms of SB3's pickled entries, and a ``load`` that runs no code
@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
@@ -44,6 +45,7 @@ from sb3_maddpg.common.persistence import (
     write_replay_buffer,
 )
 from sb3_maddpg.common.validation import check_buffer_spaces, check_loaded_settings
+from sb3_maddpg.common.vec_env import BatchedInfos
 from sb3_maddpg.envs.joint_env import AgentSpec
 
 
@@ -87,35 +89,43 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         self._setup_replay_buffer_kwargs()
         n_agents = self.agent_spec.n_agents
         check_buffer_spaces(self.observation_space, self.action_space, self.replay_buffer_kwargs, n_agents)
-        # Without an env (a model loaded to predict) a one-transition buffer will do:
-        # _setup_learn builds the full one if the model is given an env and trained.
-        full_size, self.buffer_size = self.buffer_size, self.buffer_size if self.env is not None else 1
-        try:
-            super()._setup_model()
-        finally:
-            self.buffer_size = full_size
+        # SB3's OffPolicyAlgorithm._setup_model, except that the replay buffer is made once the env is known: a
+        # model without one (loaded to predict) stores nothing, and _setup_learn makes it when it is trained.
+        self._setup_lr_schedule()
+        self.set_random_seed(self.seed)
+        if self.replay_buffer is None and self.env is not None:
+            self.replay_buffer = self._make_replay_buffer()
+        self.policy = self.policy_class(
+            self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
+        ).to(self.device)
+        self._convert_train_freq()
         leave_out_unused_state(self.env, getattr(self.policy, "uses_state", True))
 
     def _algorithm_policy_kwargs(self) -> dict[str, Any]:
         """Policy keyword arguments the algorithm sets (none here)."""
         return {}
 
+    def _make_replay_buffer(self) -> ReplayBuffer:
+        """The replay buffer of ``replay_buffer_class`` for ``n_envs`` envs, as SB3 makes it."""
+        return self.replay_buffer_class(
+            self.buffer_size,
+            self.observation_space,
+            self.action_space,
+            device=self.device,
+            n_envs=self.n_envs,
+            optimize_memory_usage=self.optimize_memory_usage,
+            **self.replay_buffer_kwargs,
+        )
+
     def _setup_replay_buffer_kwargs(self) -> None:
-        """A :class:`~sb3_maddpg.MultiAgentReplayBuffer` by default, told to keep what the algorithm samples:
-        the acting sub-policies (ensembles) and the env's state (critics that read it)."""
+        """A :class:`~sb3_maddpg.MultiAgentReplayBuffer` by default (the constructor's checks refuse other classes),
+        told to keep what the algorithm samples: the acting sub-policies (ensembles) and the env's state (critics
+        that read it)."""
         if self.replay_buffer_class is None:
             self.replay_buffer_class = MultiAgentReplayBuffer
         if self.n_sub_policies > 1:
-            if not issubclass(self.replay_buffer_class, MultiAgentReplayBuffer):
-                raise ValueError(
-                    "Policy ensembles store the acting sub-policy with every transition: the replay buffer must be "
-                    f"a MultiAgentReplayBuffer (subclass), got {self.replay_buffer_class.__name__}."
-                )
             self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "n_sub_policies": self.n_sub_policies}
-        critic_input = self.policy_kwargs.get("critic_input", "auto")
-        if issubclass(self.replay_buffer_class, MultiAgentReplayBuffer) and self.policy_class.critic_uses_state(
-            self.agent_spec, critic_input
-        ):
+        if self.policy_class.critic_uses_state(self.agent_spec, self.policy_kwargs.get("critic_input", "auto")):
             self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "state_dim": self.agent_spec.state_dim}
 
     # -- rollouts and logs -----------------------------------------------------------------------
@@ -129,17 +139,8 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
     ):
         if reset_num_timesteps or not hasattr(self, "agent_ep_info_buffer"):
             self.agent_ep_info_buffer: deque[dict[str, Any]] = deque(maxlen=self._stats_window_size)
-        buffer = self.replay_buffer
-        if buffer is not None and buffer.size() == 0 and buffer.buffer_size < max(self.buffer_size // self.n_envs, 1):
-            self.replay_buffer = self.replay_buffer_class(
-                self.buffer_size,
-                self.observation_space,
-                self.action_space,
-                device=self.device,
-                n_envs=self.n_envs,
-                optimize_memory_usage=self.optimize_memory_usage,
-                **self.replay_buffer_kwargs,
-            )
+        if self.replay_buffer is None and self.env is not None:  # a model made or loaded without an env
+            self.replay_buffer = self._make_replay_buffer()
         if self.action_noise is not None and self.env is not None:  # before SB3 wraps it, one call per env
             self.action_noise = vectorized_action_noise(self.action_noise, self.env.num_envs)
         result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
@@ -184,9 +185,24 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
                 f"A NaN or inf reached the learner from {culprit}. Fix the env, or find the step with "
                 "stable_baselines3.common.vec_env.VecCheckNan."
             )
-        if self.n_sub_policies > 1:
-            replay_buffer.current_sub_policies = self._rollout_sub_policies
-        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+        # SB3's _store_transition, giving add what the multi-agent buffer takes besides (sub-policies, arrays).
+        vec_normalize = self._vec_normalize_env
+        if vec_normalize is not None:
+            new_obs_, reward_ = vec_normalize.get_original_obs(), vec_normalize.get_original_reward()
+        else:
+            self._last_original_obs, new_obs_, reward_ = self._last_obs, new_obs, reward
+        next_obs = new_obs_.copy()  # the observations go on to the next step: the terminal ones go here only
+        for i in np.flatnonzero(dones):
+            if infos[i].get("terminal_observation") is not None:
+                next_obs[i] = infos[i]["terminal_observation"]
+                if vec_normalize is not None:  # VecNormalize normalised the terminal observation
+                    next_obs[i] = vec_normalize.unnormalize_obs(next_obs[i, :])
+        sub_policies = self._rollout_sub_policies if self.n_sub_policies > 1 else None
+        arrays = infos.arrays if isinstance(infos, BatchedInfos) else None  # any other VecEnv: read dict by dict
+        replay_buffer.add(self._last_original_obs, next_obs, buffer_action, reward_, dones, infos, sub_policies, arrays)
+        self._last_obs = new_obs
+        if vec_normalize is not None:
+            self._last_original_obs = new_obs_
         if self.n_sub_policies > 1 and dones.any():
             # An episode ended: each of its agents draws the sub-policy of the next episode.
             self._rollout_sub_policies = self._rollout_sub_policies.copy()

@@ -19,6 +19,7 @@ here once, with no ``Monitor`` per world).
 from __future__ import annotations
 
 import functools
+import itertools
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -31,11 +32,28 @@ from stable_baselines3.common.monitor import ResultsWriter
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
-from sb3_maddpg.common.buffers import BatchedInfos
+from sb3_maddpg.common.buffers import AgentStepArrays
 from sb3_maddpg.common.vec_env_access import WorldAttributeAccess
 from sb3_maddpg.envs.joint_agents import scalar_agents, team_indices, team_return_infos
 from sb3_maddpg.envs.joint_env import TEAM_REWARDS, load_entry_point, success_of
 from sb3_maddpg.envs.registration import BATCHED_ENV_TABLE, NAMESPACE
+
+
+class BatchedInfos(list):
+    """SB3's list of per-env info dicts, with their per-agent values also as ``(n_envs, ...)`` arrays.
+
+    :class:`BatchedVecEnv` returns its infos as one; the algorithms pass its :attr:`arrays` to
+    :meth:`~sb3_maddpg.common.buffers.MultiAgentReplayBuffer.add` (``agent_arrays``), which then reads
+    no dict. The dicts hold rows of these arrays. A wrapper that builds a new list of infos
+    (``VecMonitor`` does) passes on a plain list, which the buffer reads dict by dict.
+
+    :param infos: the info dicts, one per env
+    :param arrays: the same per-agent values (and states), one row per env
+    """
+
+    def __init__(self, infos: list[dict[str, Any]], arrays: AgentStepArrays) -> None:
+        super().__init__(infos)
+        self.arrays = arrays
 
 
 class BatchedVecEnv(WorldAttributeAccess, VecEnv):
@@ -100,14 +118,17 @@ class BatchedVecEnv(WorldAttributeAccess, VecEnv):
         return observations
 
     def _metric_dicts(self, metrics: dict[str, np.ndarray], worlds: Any = None) -> list[dict[str, float]]:
-        """One ``{name: float}`` per world (or per world of ``worlds``), converted in one ``tolist``."""
+        """One ``{name: float}`` per world (or per world of ``worlds``), each metric converted in one ``tolist``."""
         keys = list(metrics)
         if not keys:
             return [{} for _ in range(self.num_envs if worlds is None else len(worlds))]
-        table = np.stack([np.asarray(metrics[key], dtype=np.float64) for key in keys], axis=1)
+        columns = [np.asarray(metrics[key], dtype=np.float64) for key in keys]
         if worlds is not None:
-            table = table[np.asarray(list(worlds), dtype=np.intp)]
-        return [dict(zip(keys, row, strict=True)) for row in table.tolist()]
+            rows = np.asarray(list(worlds), dtype=np.intp)
+            columns = [column[rows] for column in columns]
+        columns = [column.tolist() for column in columns]
+        # map and zip run in C: the per-world work is the dict itself.
+        return list(map(dict, map(zip, itertools.repeat(keys), zip(*columns, strict=True))))
 
     def _store_reset_infos(self, worlds: Sequence[int]) -> None:
         """Keep what ``JointEnv.reset`` returns as ``info`` for the worlds just reset (after ``self._state``)."""
@@ -155,10 +176,12 @@ class BatchedVecEnv(WorldAttributeAccess, VecEnv):
                 strict=True,
             )
         ]
-        infos = BatchedInfos(info_dicts, agent_rewards, terminations, timeouts, self._state, next_state)
         if next_state is not None:
-            for i, info in enumerate(infos):
-                info["state"], info["next_state"] = self._state[i], next_state[i]
+            for info, state, world_next_state in zip(info_dicts, self._state, next_state, strict=True):
+                info["state"], info["next_state"] = state, world_next_state
+        infos = BatchedInfos(
+            info_dicts, AgentStepArrays(agent_rewards, terminations, timeouts, self._state, next_state)
+        )
         ended = np.flatnonzero(dones)
         if len(ended):
             self._end_episodes(ended, observations, infos)
@@ -182,16 +205,16 @@ class BatchedVecEnv(WorldAttributeAccess, VecEnv):
         """Monitor's work for the worlds whose episode ended: the records, and the CSV rows."""
         elapsed = round(time.time() - self._t_start, 6)
         returns = self._returns[ended].astype(np.float32)
-        team_returns = self._scalar(returns)
-        for row, i in enumerate(ended.tolist()):
+        team_returns, lengths = self._scalar(returns).tolist(), self._lengths[ended].tolist()
+        for i, agent_returns, team_return, length in zip(ended.tolist(), returns, team_returns, lengths, strict=True):
             info = infos[i]
             if self.success_metric is not None:
                 info["is_success"] = success_of(info["metrics"], self.success_metric)
-            episode = {"r": round(float(team_returns[row]), 6), "l": int(self._lengths[i]), "t": elapsed}
+            episode = {"r": round(team_return, 6), "l": length, "t": elapsed}
             for key in self.info_keywords:
                 episode[key] = info[key]
-            info["agent_episode_returns"] = returns[row]
-            info.update(team_return_infos(returns[row], self._team_indices, self.team_reward))
+            info["agent_episode_returns"] = agent_returns
+            info.update(team_return_infos(agent_returns, self._team_indices, self.team_reward))
             info["episode"] = episode
             info["terminal_observation"] = observations[i].copy()
             if self._results_writer is not None:
@@ -312,53 +335,3 @@ def make_vec_env(
         monitor_kwargs=monitor_kwargs,
         wrapper_kwargs=wrapper_kwargs,
     )
-
-
-def _zoo_make_vec_env(
-    env_id: str, sb3_make: Callable[..., VecEnv], batch_one: bool, env_fn: Any, **kwargs: Any
-) -> VecEnv:
-    """rl-zoo3's ``make_vec_env(make_env, ...)`` call, answered with the batched form where there is one.
-
-    One env stays SB3's single env: the batch gains nothing there, and a one-env command-line run
-    keeps the bits it had before batched envs existed (and resumes bit-identically, see
-    :class:`~sb3_maddpg.common.episodes.EpisodeRecorder`). Only ``batch_one`` (the evaluation env
-    of a batched training run, which SB3's ``EvalCallback`` wants of the same type) batches one world.
-    """
-    batchable = (
-        (kwargs.get("n_envs", 1) > 1 or batch_one)
-        and kwargs.get("wrapper_class") is None
-        and kwargs.get("vec_env_cls") in (None, DummyVecEnv)
-    )
-    if batchable and batched_env_factory(env_id, kwargs.get("env_kwargs")) is not None:
-        return make_vec_env(env_id, **kwargs)
-    return sb3_make(env_fn, **kwargs)
-
-
-def use_batched_envs_in_rl_zoo3() -> None:
-    """Make rl-zoo3's ``ExperimentManager.create_envs`` build batched envs for the ids that have them. Idempotent.
-
-    rl-zoo3 calls SB3's ``make_vec_env`` with a closure over the env's spec; during
-    ``create_envs`` that call goes to :func:`make_vec_env` with the experiment's env id and the
-    same arguments (``n_envs`` from the YAML, ``seed``, ``env_kwargs``, ``monitor_dir``,
-    ``wrapper_class``, ``vec_env_cls``, ``monitor_kwargs``), which falls back to SB3's call for
-    what the batch cannot do.
-    """
-    import rl_zoo3.exp_manager as exp_manager
-
-    manager = exp_manager.ExperimentManager
-    if getattr(manager.create_envs, "batched_envs", False):
-        return
-    original = manager.create_envs
-
-    @functools.wraps(original)
-    def create_envs(self: Any, n_envs: int, eval_env: bool = False, no_log: bool = False) -> VecEnv:
-        sb3_make = exp_manager.make_vec_env
-        batch_one = eval_env and self.n_envs > 1
-        exp_manager.make_vec_env = functools.partial(_zoo_make_vec_env, self.env_name.gym_id, sb3_make, batch_one)
-        try:
-            return original(self, n_envs, eval_env=eval_env, no_log=no_log)
-        finally:
-            exp_manager.make_vec_env = sb3_make
-
-    create_envs.batched_envs = True  # type: ignore[attr-defined]
-    manager.create_envs = create_envs

@@ -5,7 +5,8 @@
 - :mod:`sb3_maddpg.zoo.registration`: :func:`~sb3_maddpg.zoo.registration.register`, for calling
   rl-zoo3's functions from your own code;
 - :mod:`sb3_maddpg.zoo.samplers`: the Optuna search space of MADDPG and IDDPG;
-- :mod:`sb3_maddpg.zoo.presets`: the MADDPG paper's settings as Python dicts (no rl-zoo3 needed).
+- :mod:`sb3_maddpg.zoo.presets`: the MADDPG paper's settings as Python dicts (no rl-zoo3 needed);
+- :mod:`sb3_maddpg.zoo.batched_envs`: rl-zoo3's experiment manager building batched envs (``n_envs > 1``).
 
 Importing this package imports neither rl-zoo3 nor the algorithms.
 """

@@ -39,6 +39,7 @@ from sb3_maddpg.maddpg.policies import MADDPGPolicy
 from sb3_maddpg.matd3 import MATD3
 from sb3_maddpg.matd3.policies import MATD3Policy
 from sb3_maddpg.zoo import samplers
+from sb3_maddpg.zoo.batched_envs import use_batched_envs_in_rl_zoo3
 
 #: ``--algo`` name -> algorithm class
 ZOO_ALGOS: dict[str, type[MADDPG]] = {"maddpg": MADDPG, "iddpg": IDDPG, "matd3": MATD3}
@@ -198,8 +199,6 @@ def register(playback: bool = False) -> None:
     samplers_table["matd3"] = samplers.sample_matd3_params
     converters_table.update(maddpg=samplers.convert_maddpg_params, iddpg=samplers.convert_iddpg_params)
     converters_table["matd3"] = samplers.convert_maddpg_params
-    from sb3_maddpg.common.vec_env import use_batched_envs_in_rl_zoo3
-
     use_batched_envs_in_rl_zoo3()  # YAML n_envs: 16 gets one batched VecEnv where the id has one
     names = yaml_namespace()
     vars(rl_zoo3.exp_manager).update(names, EvalCallback=zoo_eval_callback)
