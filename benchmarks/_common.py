@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import pathlib
 
-from sb3_maddpg.common.persistence import write_atomically
+from sb3_maddpg.common.persistence.files import write_atomically
 
 #: Which way each task metric (``evaluate_agents``' summary, and ``is_success``) is better. ``"none"``:
 #: no single direction. In the competitive tasks (keep-away, physical deception, predator-prey, covert

@@ -38,7 +38,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 import sb3_maddpg  # noqa: F401  (registers the env ids)
 from sb3_maddpg.common.evaluation import RandomPolicy, evaluate_agents
-from sb3_maddpg.common.normalization import read_vec_normalize
+from sb3_maddpg.common.persistence.normalization import read_vec_normalize
 from sb3_maddpg.zoo.registration import ZOO_ALGOS, hyperparams_file
 
 #: The learning-curve arrays of rl-zoo3's ``evaluations.npz`` under the names of the final evaluation.

@@ -8,7 +8,7 @@ In one run:
 1. random play on ``RoverDomain-v0`` (the paper's defaults) collects observations, which are
    de-duplicated and split 80/20;
 2. one autoencoder per latent size (5, 10, 20) is trained with the paper's recipe
-   (:func:`~sb3_maddpg.common.autoencoder.train_autoencoder`), and its train and test L1 losses are kept;
+   (:func:`~sb3_maddpg.autoencoder.train_autoencoder`), and its train and test L1 losses are kept;
 3. IDDPG (the paper's learner) and MADDPG train on the full observation and on each frozen
    latent (``policy_kwargs=dict(observation_encoder=LatentEncoder...)``); MADDPG's critics see all
    agents' (encoded) observations, so both learners differ only in the critic's reach;
@@ -40,8 +40,7 @@ from torch import nn
 
 import sb3_maddpg  # noqa: F401
 from sb3_maddpg import IDDPG, MADDPG
-from sb3_maddpg.common.autoencoder import LatentEncoder
-from sb3_maddpg.common.autoencoder_training import collect_observations, train_autoencoder
+from sb3_maddpg.autoencoder import LatentEncoder, collect_observations, train_autoencoder
 from sb3_maddpg.common.callbacks import MetricsEvalCallback
 from sb3_maddpg.common.evaluation import RandomPolicy, evaluate_agents
 from sb3_maddpg.envs.rover.rover_domain_v0 import parallel_env

@@ -41,7 +41,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 import sb3_maddpg  # noqa: F401
 from sb3_maddpg import MADDPG
 from sb3_maddpg.common.evaluation import evaluate_agents
-from sb3_maddpg.common.normalization import read_vec_normalize
+from sb3_maddpg.common.persistence.normalization import read_vec_normalize
 
 ENV_ID = "sb3_maddpg/SimpleSpeakerListener-v0"
 METRICS = ["target_touched", "target_reached", "target_nearest", "target_distance", "return"]

@@ -41,7 +41,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import sb3_maddpg  # noqa: F401  (registers the env ids)
 from sb3_maddpg.common.evaluation import RandomPolicy, evaluate_agents
-from sb3_maddpg.common.normalization import read_vec_normalize
+from sb3_maddpg.common.persistence.normalization import read_vec_normalize
 from sb3_maddpg.envs.rendering import save_gif
 from sb3_maddpg.zoo.cli import dashed_env_name
 from sb3_maddpg.zoo.registration import ZOO_ALGOS, hyperparams_file

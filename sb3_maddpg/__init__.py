@@ -18,9 +18,38 @@ _LAZY = {
     "MATD3": "sb3_maddpg.matd3",
     "MultiAgentReplayBuffer": "sb3_maddpg.common.buffers",
     "make_vec_env": "sb3_maddpg.common.vec_env",
+    # saving, checkpoints and resume (the algorithms' save and load use the same front)
+    "ResumableCheckpointCallback": "sb3_maddpg.common.persistence",
+    "learn_to": "sb3_maddpg.common.persistence",
+    "resume": "sb3_maddpg.common.persistence",
+    "register_safe_class": "sb3_maddpg.common.persistence",
+    # the observation autoencoder and the PPO baseline, each in its own sub-package
+    "LatentEncoder": "sb3_maddpg.autoencoder",
+    "ObservationAutoencoder": "sb3_maddpg.autoencoder",
+    "collect_observations": "sb3_maddpg.autoencoder",
+    "train_autoencoder": "sb3_maddpg.autoencoder",
+    "SharedPolicyAdapter": "sb3_maddpg.baselines",
+    "make_supersuit_vec_env": "sb3_maddpg.baselines",
 }
 
-__all__ = ["IDDPG", "MADDPG", "MATD3", "MultiAgentReplayBuffer", "__version__", "make_vec_env"]
+__all__ = [
+    "IDDPG",
+    "MADDPG",
+    "MATD3",
+    "LatentEncoder",
+    "MultiAgentReplayBuffer",
+    "ObservationAutoencoder",
+    "ResumableCheckpointCallback",
+    "SharedPolicyAdapter",
+    "__version__",
+    "collect_observations",
+    "learn_to",
+    "make_supersuit_vec_env",
+    "make_vec_env",
+    "register_safe_class",
+    "resume",
+    "train_autoencoder",
+]
 
 
 def __getattr__(name: str) -> Any:

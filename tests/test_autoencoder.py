@@ -1,4 +1,4 @@
-"""The observation autoencoder (sb3_maddpg.common.autoencoder): data, shapes, training, save/load, encoder."""
+"""The observation autoencoder (sb3_maddpg.autoencoder): data, shapes, training, save/load, encoder."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ import torch as th
 from torch import nn
 
 import sb3_maddpg.envs  # noqa: F401  (registers the ids)
-from sb3_maddpg.common.autoencoder import LatentEncoder, ObservationAutoencoder
-from sb3_maddpg.common.autoencoder_training import (
+from sb3_maddpg.autoencoder import LatentEncoder, ObservationAutoencoder
+from sb3_maddpg.autoencoder.training import (
     collect_observations,
     deduplicate,
     evaluate_autoencoder,

@@ -1,5 +1,5 @@
 """Files from strangers: a model, a replay buffer or VecNormalize statistics crafted to hurt are refused
-before they are unpacked or used (sb3_maddpg.common.load_limits, buffer_files, normalization)."""
+before they are unpacked or used (sb3_maddpg.common.persistence: limits, replay_buffers, normalization)."""
 
 import base64
 import io
@@ -18,11 +18,12 @@ from hypothesis import strategies as st
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from sb3_maddpg import MADDPG
-from sb3_maddpg.common import load_limits, persistence
-from sb3_maddpg.common.buffer_files import BUFFER_METADATA
-from sb3_maddpg.common.load_limits import LIMITS, json_depth, parse_json
-from sb3_maddpg.common.normalization import read_vec_normalize, write_vec_normalize
-from sb3_maddpg.common.safe_serialization import resolve_class
+from sb3_maddpg.common.persistence import files as load_limits
+from sb3_maddpg.common.persistence import model_files as persistence
+from sb3_maddpg.common.persistence.files import LIMITS, json_depth, parse_json
+from sb3_maddpg.common.persistence.normalization import read_vec_normalize, write_vec_normalize
+from sb3_maddpg.common.persistence.plain import resolve_class
+from sb3_maddpg.common.persistence.replay_buffers import BUFFER_METADATA
 
 TINY = dict(learning_starts=20, batch_size=8, buffer_size=200, seed=0, policy_kwargs=dict(net_arch=[8]))
 FAST = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

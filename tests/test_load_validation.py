@@ -12,7 +12,7 @@ import pytest
 from conftest import SPREAD
 
 from sb3_maddpg import IDDPG, MADDPG, MATD3
-from sb3_maddpg.common.safe_serialization import ALLOW_PICKLE_ENV_VAR, pickle_allowed
+from sb3_maddpg.common.persistence.plain import ALLOW_PICKLE_ENV_VAR, pickle_allowed
 from sb3_maddpg.zoo import cli
 
 TINY = dict(learning_starts=20, batch_size=8, buffer_size=100, seed=0, policy_kwargs=dict(net_arch=[8]))

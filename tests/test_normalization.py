@@ -8,8 +8,13 @@ import pytest
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import sb3_maddpg  # noqa: F401
-from sb3_maddpg.common.normalization import load_vec_normalize, plain_path, read_vec_normalize, write_vec_normalize
-from sb3_maddpg.common.safe_serialization import ALLOW_PICKLE_ENV_VAR, PickleRequiredError
+from sb3_maddpg.common.persistence.normalization import (
+    load_vec_normalize,
+    plain_path,
+    read_vec_normalize,
+    write_vec_normalize,
+)
+from sb3_maddpg.common.persistence.plain import ALLOW_PICKLE_ENV_VAR, PickleRequiredError
 from sb3_maddpg.zoo import cli
 
 ENV = "sb3_maddpg/SimpleSpread-v0"

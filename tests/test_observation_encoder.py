@@ -6,8 +6,7 @@ import pytest
 import torch as th
 
 from sb3_maddpg import IDDPG, MADDPG
-from sb3_maddpg.common.autoencoder import LatentEncoder
-from sb3_maddpg.common.autoencoder_training import collect_observations, train_autoencoder
+from sb3_maddpg.autoencoder import LatentEncoder, collect_observations, train_autoencoder
 
 ROVER = "sb3_maddpg/RoverDomain-v0"
 FAST = dict(learning_starts=50, batch_size=32, buffer_size=2000, seed=0)

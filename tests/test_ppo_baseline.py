@@ -7,8 +7,8 @@ import pytest
 from conftest import SPEAKER_LISTENER, SPREAD
 from stable_baselines3 import PPO
 
+from sb3_maddpg.baselines import SharedPolicyAdapter, make_supersuit_vec_env
 from sb3_maddpg.common.evaluation import evaluate_agents
-from sb3_maddpg.ppo_baseline import SharedPolicyAdapter, make_supersuit_vec_env
 
 
 def test_one_sub_env_per_agent_with_padding_and_ids():

@@ -1,4 +1,4 @@
-"""A killed run resumes with nothing lost (sb3_maddpg.common.checkpoints)."""
+"""A killed run resumes with nothing lost (sb3_maddpg.common.persistence.checkpoints)."""
 
 import hashlib
 import json
@@ -22,10 +22,9 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 import sb3_maddpg
 from sb3_maddpg import IDDPG, MADDPG
-from sb3_maddpg.common import checkpoints
-from sb3_maddpg.common.batch_state import batched_env_state, restore_batched_env_state
-from sb3_maddpg.common.checkpoints import ResumableCheckpointCallback, latest_checkpoint, learn_to, resume
-from sb3_maddpg.common.persistence import remove_stale_temporaries
+from sb3_maddpg.common.persistence import ResumableCheckpointCallback, checkpoints, latest_checkpoint, learn_to, resume
+from sb3_maddpg.common.persistence.batch_state import batched_env_state, restore_batched_env_state
+from sb3_maddpg.common.persistence.files import remove_stale_temporaries
 from sb3_maddpg.common.vec_env import BatchedVecEnv
 from sb3_maddpg.envs.registration import BATCHED_ENV_TABLE
 
@@ -114,7 +113,7 @@ CHILD = textwrap.dedent(
     from stable_baselines3.common.env_util import make_vec_env
     import sb3_maddpg
     from sb3_maddpg import MADDPG
-    from sb3_maddpg.common.checkpoints import ResumableCheckpointCallback, learn_to, resume
+    from sb3_maddpg.common.persistence import ResumableCheckpointCallback, learn_to, resume
     th.set_num_threads(1)
     folder, total, save_freq, kwargs = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), eval(sys.argv[4])
     n_envs = int(os.environ.get("CHILD_N_ENVS", "1"))
@@ -170,7 +169,7 @@ class KilledMidSave(ResumableCheckpointCallback):
 
     def save(self):
         if self.num_timesteps == 2 * self.save_freq:
-            from sb3_maddpg.common import persistence
+            from sb3_maddpg.common.persistence import replay_buffers as persistence
 
             original = persistence.write_buffer_file
 

@@ -1,5 +1,5 @@
 """``--resume`` and ``resume(folder)`` take the right checkpoint: the run of this algorithm and seed, and
-the previous checkpoint when the newest one's replay buffer is corrupt (sb3_maddpg.common.checkpoints)."""
+the previous checkpoint when the newest one's replay buffer is corrupt (sb3_maddpg.common.persistence.checkpoints)."""
 
 import os
 import pathlib
@@ -9,7 +9,7 @@ from conftest import SPREAD
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_maddpg import MADDPG
-from sb3_maddpg.common.checkpoints import ResumableCheckpointCallback, latest_checkpoint, resume
+from sb3_maddpg.common.persistence import ResumableCheckpointCallback, latest_checkpoint, resume
 from sb3_maddpg.zoo import cli
 
 TINY = dict(learning_starts=10, batch_size=8, buffer_size=200, policy_kwargs=dict(net_arch=[8]))

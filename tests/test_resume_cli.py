@@ -9,7 +9,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from test_resume import fingerprint
 
 from sb3_maddpg import MADDPG
-from sb3_maddpg.common.safe_serialization import PickleRequiredError
+from sb3_maddpg.common.persistence.plain import PickleRequiredError
 from sb3_maddpg.zoo import cli
 
 ENV = "sb3_maddpg/SimpleSpread-v0"

@@ -1,4 +1,4 @@
-"""Loading runs no code from a file unless the user opts in (sb3_maddpg.common.safe_serialization)."""
+"""Loading runs no code from a file unless the user opts in (sb3_maddpg.common.persistence.plain)."""
 
 import base64
 import collections
@@ -22,8 +22,8 @@ from stable_baselines3.common.save_util import load_from_zip_file
 from torch import nn
 
 from sb3_maddpg import IDDPG, MADDPG
-from sb3_maddpg.common import safe_serialization
-from sb3_maddpg.common.safe_serialization import ALLOW_PICKLE_ENV_VAR, PickleRequiredError, from_plain, to_plain
+from sb3_maddpg.common.persistence import plain as safe_serialization
+from sb3_maddpg.common.persistence.plain import ALLOW_PICKLE_ENV_VAR, PickleRequiredError, from_plain, to_plain
 from sb3_maddpg.common.schedules import ExponentialSchedule, make_schedule
 
 DATA = pathlib.Path(__file__).parent / "data"

@@ -19,7 +19,7 @@ import io
 import math
 import pathlib
 from collections import deque
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch as th
@@ -30,19 +30,20 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 from stable_baselines3.common.utils import safe_mean
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_maddpg.common import persistence
 from sb3_maddpg.common.buffers import MultiAgentReplayBuffer
 from sb3_maddpg.common.ensembles import as_sub_policy_indices, draw_sub_policies, team_index
 from sb3_maddpg.common.env_wrapping import as_joint_env, leave_out_unused_state
-from sb3_maddpg.common.noise import vectorized_action_noise
-from sb3_maddpg.common.persistence import (
+from sb3_maddpg.common.noise import BatchedNormalActionNoise, vectorized_action_noise
+from sb3_maddpg.common.persistence.model_files import (
+    SavedAttributes,
     check_agent_spec,
-    model_file_name,
-    read_model_data,
+    excluded_attributes,
     read_model_members,
-    read_replay_buffer_into,
-    save_model,
-    write_replay_buffer,
+    register_algorithm,
 )
+from sb3_maddpg.common.persistence.replay_buffers import read_replay_buffer_into, write_replay_buffer
+from sb3_maddpg.common.schedules import ExponentialSchedule
 from sb3_maddpg.common.validation import check_buffer_spaces, check_loaded_settings
 from sb3_maddpg.envs.joint_env import AgentSpec
 
@@ -62,6 +63,16 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
     _rollout_sub_policies: np.ndarray | None = None
     _drawn_sub_policies: np.ndarray | None = None
     _fixed_sub_policies: np.ndarray | None = None
+    #: What ``save`` leaves out and the value classes a saved file may hold (one declaration per class,
+    #: read by ``_excluded_save_params`` and by the loader's allowlist; see :mod:`~sb3_maddpg.common.persistence`).
+    saved_attributes: ClassVar[SavedAttributes] = SavedAttributes(
+        excluded=("agent_ep_info_buffer", "_rollout_sub_policies", "_drawn_sub_policies", "_fixed_sub_policies"),
+        value_classes=(BatchedNormalActionNoise, ExponentialSchedule),  # action_noise, learning_rate="exp_..."
+    )
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        register_algorithm(cls)  # resume() finds it by name; its saved_attributes' value classes load
 
     # -- the env ----------------------------------------------------------------------------------
     @staticmethod
@@ -285,21 +296,15 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
 
     # -- saving -----------------------------------------------------------------------------------
     def _excluded_save_params(self) -> list[str]:
-        return [
-            *super()._excluded_save_params(),
-            "agent_ep_info_buffer",
-            "_rollout_sub_policies",
-            "_drawn_sub_policies",
-            "_fixed_sub_policies",
-        ]
+        return [*super()._excluded_save_params(), *excluded_attributes(type(self))]
 
     def save(
         self, path: str | pathlib.Path, exclude: list[str] | None = None, include: list[str] | None = None
     ) -> None:
         """Save the model atomically (a temporary file renamed into place: a crash never leaves a
         truncated file where a good checkpoint was), with plain-data forms of SB3's pickled entries
-        so that :meth:`load` runs no code from the file (see :mod:`~sb3_maddpg.common.safe_serialization`)."""
-        save_model(self, path, exclude, include)
+        so that :meth:`load` runs no code from the file (see :func:`sb3_maddpg.common.persistence.save`)."""
+        persistence.save(self, path, exclude, include)
 
     def save_replay_buffer(self, path: str | pathlib.Path) -> None:
         """Save the replay buffer atomically as NumPy arrays and plain metadata (no pickle)."""
@@ -332,7 +337,7 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         device: th.device | str = "auto",
     ) -> None:
         """SB3's ``set_parameters``; a file is read once, within the limits :meth:`load` applies
-        (:mod:`~sb3_maddpg.common.load_limits`), and SB3 reads those bytes, not the path again.
+        (:mod:`~sb3_maddpg.common.persistence.files`), and SB3 reads those bytes, not the path again.
 
         :param load_path_or_dict: a saved model (path or file object), or SB3's dict of state dicts
         :param exact_match: SB3's: every parameter must be given
@@ -365,18 +370,16 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         :param allow_pickle: unpickle entries without a plain form (runs code from the file: only
             for files you trust); ``None``: the environment variable ``SB3_MADDPG_ALLOW_PICKLE``
         """
-        source, data = read_model_data(cls, path, custom_objects, allow_pickle)
-        # custom_objects replace the file's entries as the caller says (rl-zoo3's enjoy: learning_rate=0.0).
-        from_file = {key: value for key, value in data.items() if key not in (custom_objects or {})}
-        check_loaded_settings(cls, from_file, kwargs, model_file_name(path), f"{cls.__name__}.load")
-        if env is not None:
-            check_agent_spec(data.get("agent_spec"), cls._agent_spec_of(cls._wrap_env(env, 0)))
-        return super().load(
-            source,
-            env=env,
-            device=device,
-            custom_objects=data,  # every entry: SB3 unpickles none of them again
-            print_system_info=print_system_info,
-            force_reset=force_reset,
-            **kwargs,
+        return persistence.load(
+            cls, path, env, device, custom_objects, print_system_info, force_reset, allow_pickle, **kwargs
         )
+
+    @classmethod
+    def _check_loaded_settings(cls, data: dict[str, Any], load_kwargs: dict[str, Any], source: str) -> None:
+        """Refuse a file's settings (or ``load``'s keyword arguments) that this class would not accept.
+
+        :param data: the file's entries (less those ``custom_objects`` replace)
+        :param load_kwargs: the attributes ``load`` is asked to set
+        :param source: the file, for messages
+        """
+        check_loaded_settings(cls, data, load_kwargs, source, f"{cls.__name__}.load")

@@ -321,7 +321,7 @@ def _zoo_make_vec_env(
 
     One env stays SB3's single env: the batch gains nothing there, and a one-env command-line run
     keeps the bits it had before batched envs existed (and resumes bit-identically, see
-    :class:`~sb3_maddpg.common.episodes.EpisodeRecorder`). Only ``batch_one`` (the evaluation env
+    :class:`~sb3_maddpg.common.persistence.episodes.EpisodeRecorder`). Only ``batch_one`` (the evaluation env
     of a batched training run, which SB3's ``EvalCallback`` wants of the same type) batches one world.
     """
     batchable = (

@@ -24,6 +24,7 @@ from sb3_maddpg.common.finished_agents import (
     value_row_weights,
 )
 from sb3_maddpg.common.off_policy_algorithm import MultiAgentOffPolicyAlgorithm
+from sb3_maddpg.common.persistence import SavedAttributes
 from sb3_maddpg.common.schedules import make_schedule
 from sb3_maddpg.envs.joint_env import AgentSpec
 from sb3_maddpg.maddpg.logging import LossRecording
@@ -317,10 +318,13 @@ class MADDPG(LossRecording, MultiAgentOffPolicyAlgorithm):
         self.policy.temperature = self.temperature
 
     # -- saving ---------------------------------------------------------------------------------
-    def _excluded_save_params(self) -> list[str]:
-        networks = ["actor", "critic", "actor_target", "critic_target"]
-        lists = ["_online_params", "_target_params", "_gradient_params"]  # made again by _create_aliases
-        return [*super()._excluded_save_params(), *networks, *lists, "temperature_schedule"]
+    saved_attributes: ClassVar[SavedAttributes] = SavedAttributes(
+        excluded=(
+            *("actor", "critic", "actor_target", "critic_target"),  # aliases of the policy's networks
+            *("_online_params", "_target_params", "_gradient_params"),  # made again by _create_aliases
+            "temperature_schedule",  # made again from gumbel_temperature
+        )
+    )
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         modules = ["policy", "actor.optimizer", "critic.optimizer"]

@@ -56,7 +56,7 @@ class MADDPGPolicy(BasePolicy):
         (all agents' observations, the paper's ``x``), ``"state"`` (the env's global state) or
         ``"auto"`` (the state when the env offers one)
     :param observation_encoder: a module mapping ``(..., obs_dim)`` observations to features
-        (for example a pretrained :mod:`~sb3_maddpg.common.autoencoder` encoder), applied for
+        (for example a pretrained :mod:`~sb3_maddpg.autoencoder` encoder), applied for
         every agent before the actor and the critic; ``None`` uses the raw observations
     :param train_encoder: fine-tune the encoder with the actor's loss (else it stays frozen)
     :param share_parameters: one actor and one critic shared by all agents, each fed a one-hot

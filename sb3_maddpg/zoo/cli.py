@@ -16,16 +16,16 @@ works. The adjustments, all overridable by passing the option yourself:
 - ``train``, ``enjoy``, ``record_video``: ``--algo maddpg`` when no ``--algo`` is given;
 - ``train``: ``--resume [CHECKPOINT]`` continues a killed run from its latest resumable checkpoint
   (the newest under ``-f``'s ``<algo>/<env>_*`` folders, or the one given) to the same total
-  budget ``-n``, with its replay buffer and RNG states (:mod:`sb3_maddpg.common.checkpoints`;
+  budget ``-n``, with its replay buffer and RNG states (:mod:`sb3_maddpg.common.persistence.checkpoints`;
   ``--save-freq N`` writes such checkpoints); ``-i model.zip`` loads only the replay buffer saved
   with that model and counts steps on from it;
 - ``train``, ``enjoy``, ``record_video``: ``--allow-pickle`` lets models and replay buffers
   whose entries have no plain form (a custom callable, or files saved before sb3-maddpg wrote
   plain forms) be unpickled, which runs code from the file: only for files you trust (the same
-  as ``SB3_MADDPG_ALLOW_PICKLE=1``; see :mod:`sb3_maddpg.common.safe_serialization`);
+  as ``SB3_MADDPG_ALLOW_PICKLE=1``; see :mod:`sb3_maddpg.common.persistence.plain`);
 - ``train``, ``enjoy``, ``record_video``: a run's ``VecNormalize`` statistics are read from the
   ``vecnormalize.json`` that ``train`` writes beside rl-zoo3's ``vecnormalize.pkl``; a pickle
-  with no such file is read only with ``--allow-pickle`` (:mod:`sb3_maddpg.common.normalization`);
+  with no such file is read only with ``--allow-pickle`` (:mod:`sb3_maddpg.common.persistence.normalization`);
 - ``train``: ``--conf-file`` = the packaged ``hyperparams/<algo>.yml`` and ``--gym-packages
   sb3_maddpg``; the extra option ``--preset NAME`` merges the YAML's ``NAME`` entry (``paper``:
   the MADDPG paper's settings) into ``-params`` (your own ``-params`` win); with a database
@@ -338,8 +338,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         if command in ("plot_train", "all_plots"):
             args = _map_option_values(args, ("-e", "--env"), dashed_env_name)
 
-    from sb3_maddpg.common.normalization import plain_vec_normalize_loads
-    from sb3_maddpg.common.safe_serialization import ALLOW_PICKLE_ENV_VAR
+    from sb3_maddpg.common.persistence.normalization import plain_vec_normalize_loads
+    from sb3_maddpg.common.persistence.plain import ALLOW_PICKLE_ENV_VAR
 
     # rl-zoo3 calls load() itself: the opt-in goes through the environment.
     opt_in = mock.patch.dict(os.environ, {ALLOW_PICKLE_ENV_VAR: "1"}) if allow_pickle else nullcontext()

@@ -96,7 +96,7 @@ def choose_resume_checkpoint(argv: list[str], given: str | None, algo: str, log_
 
     :raises SystemExit: when no checkpoint matches, naming those there are
     """
-    from sb3_maddpg.common.checkpoints import latest_checkpoint, read_resume_state
+    from sb3_maddpg.common.persistence.checkpoints import latest_checkpoint, read_resume_state
     from sb3_maddpg.zoo.cli import dashed_env_name
     from sb3_maddpg.zoo.registration import ZOO_ALGOS
 

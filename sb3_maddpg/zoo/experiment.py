@@ -2,17 +2,17 @@
 
 ``sb3-maddpg train`` runs rl-zoo3's ``train`` with this class in place of rl-zoo3's own:
 
-- ``--save-freq N`` writes :class:`~sb3_maddpg.common.checkpoints.ResumableCheckpointCallback`
+- ``--save-freq N`` writes :class:`~sb3_maddpg.common.persistence.ResumableCheckpointCallback`
   checkpoints (model, optimizers, replay buffer, RNG and env states) instead of model-only ones;
 - ``--resume`` (see :mod:`sb3_maddpg.zoo.cli`) loads the latest one with
-  :func:`~sb3_maddpg.common.checkpoints.resume` and trains to the same total budget (``-n``);
+  :func:`~sb3_maddpg.common.persistence.resume` and trains to the same total budget (``-n``);
 - ``-i model.zip`` loads the replay buffer saved with that model (a checkpoint's own, or
   ``replay_buffer.pkl`` when it was saved at the same step), never another, and goes on counting
   steps from the model's, so ``learning_starts`` is not repeated (``-n`` more steps, as rl-zoo3);
 - ``learning_rate: lin_<start>_<end>`` (linear from start to end) works for this package's
   algorithms, besides rl-zoo3's ``lin_<start>`` (down to 0);
 - ``normalize``: the ``VecNormalize`` statistics are saved as plain data too (``vecnormalize.json``
-  beside rl-zoo3's ``vecnormalize.pkl``, :mod:`~sb3_maddpg.common.normalization`), which
+  beside rl-zoo3's ``vecnormalize.pkl``, :mod:`~sb3_maddpg.common.persistence.normalization`), which
   ``sb3-maddpg enjoy``, ``record_video`` and ``train -i`` read without unpickling.
 """
 
@@ -28,9 +28,9 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_maddpg.common.checkpoints import ResumableCheckpointCallback, learn_to, resume
 from sb3_maddpg.common.env_wrapping import check_single_agent_algorithm
-from sb3_maddpg.common.normalization import plain_path, write_vec_normalize
+from sb3_maddpg.common.persistence import ResumableCheckpointCallback, learn_to, resume
+from sb3_maddpg.common.persistence.normalization import plain_path, write_vec_normalize
 from sb3_maddpg.zoo.registration import ZOO_ALGOS
 
 

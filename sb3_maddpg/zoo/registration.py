@@ -55,7 +55,7 @@ def hyperparams_file(algo: str) -> pathlib.Path:
 
 def yaml_namespace() -> dict[str, Any]:
     """The names YAML and ``-params`` strings may use, besides rl-zoo3's own (``nn``, ``th``, ...)."""
-    from sb3_maddpg.common.autoencoder import LatentEncoder  # for policy_kwargs=dict(observation_encoder=...)
+    from sb3_maddpg.autoencoder import LatentEncoder  # for policy_kwargs=dict(observation_encoder=...)
 
     return {
         "MADDPG": MADDPG,

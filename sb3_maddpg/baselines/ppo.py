@@ -8,7 +8,7 @@ centralised critic)::
     from stable_baselines3 import PPO
 
     from sb3_maddpg.common.evaluation import evaluate_agents
-    from sb3_maddpg.ppo_baseline import SharedPolicyAdapter, make_supersuit_vec_env
+    from sb3_maddpg.baselines import SharedPolicyAdapter, make_supersuit_vec_env
 
     venv = make_supersuit_vec_env("sb3_maddpg/SimpleSpread-v0", n_envs=8, seed=0)
     model = PPO("MlpPolicy", venv, n_steps=128, batch_size=256, seed=0).learn(200_000)

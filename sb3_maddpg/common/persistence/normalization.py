@@ -4,7 +4,7 @@ SB3 saves a ``VecNormalize`` by pickling it (``vecnormalize.pkl``, which rl-zoo3
 run's model and reads back in ``enjoy``, ``record_video`` and ``train -i``). sb3-maddpg writes the
 same settings and statistics as JSON (``vecnormalize.json``, beside the pickle) and reads that
 instead; the pickle is unpickled only with the opt-in (see
-:mod:`~sb3_maddpg.common.safe_serialization`). Resumable checkpoints hold the same statistics.
+:mod:`~sb3_maddpg.common.persistence.plain`). Resumable checkpoints hold the same statistics.
 """
 
 from __future__ import annotations
@@ -20,9 +20,8 @@ import numpy as np
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
-from sb3_maddpg.common.load_limits import parse_json, read_file_bytes
-from sb3_maddpg.common.persistence import write_atomically
-from sb3_maddpg.common.safe_serialization import (
+from sb3_maddpg.common.persistence.files import parse_json, read_file_bytes, write_atomically
+from sb3_maddpg.common.persistence.plain import (
     ALLOW_PICKLE_ENV_VAR,
     FORMAT_VERSION,
     PickleRequiredError,

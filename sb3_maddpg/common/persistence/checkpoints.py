@@ -6,7 +6,7 @@ replay buffer, and a resume state: the RNG states (Python, NumPy, torch, the act
 the action noise (in the model), ``VecNormalize``'s statistics, and what rebuilds the envs' state:
 for each single env the RNG states before the current episode's reset and the actions since
 (:class:`EpisodeRecorder`), for a batched VecEnv (``n_envs`` > 1 of ``sb3_maddpg.make_vec_env``)
-its state itself (:mod:`~sb3_maddpg.common.batch_state`). Each file is written atomically; stale
+its state itself (:mod:`~sb3_maddpg.common.persistence.batch_state`). Each file is written atomically; stale
 temporaries of killed writes are removed at the next save and at resume.
 
 :func:`resume` loads the latest checkpoint onto a fresh env and :func:`learn_to` trains to the
@@ -43,8 +43,8 @@ from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.type_aliases import MaybeCallback
 
-from sb3_maddpg.common.batch_state import batched_env_state, restore_batched_env
-from sb3_maddpg.common.episodes import (
+from sb3_maddpg.common.persistence.batch_state import batched_env_state, restore_batched_env
+from sb3_maddpg.common.persistence.episodes import (
     add_episode_recorders,
     base_vec_env,
     expected_obs,
@@ -53,10 +53,10 @@ from sb3_maddpg.common.episodes import (
     show_last_obs,
     start_new_episodes,
 )
-from sb3_maddpg.common.load_limits import parse_json
-from sb3_maddpg.common.normalization import set_vec_normalize_statistics, vec_normalize_statistics
-from sb3_maddpg.common.persistence import remove_stale_temporaries, save_model, with_suffix
-from sb3_maddpg.common.safe_serialization import MANIFEST_MEMBER, from_plain, to_plain
+from sb3_maddpg.common.persistence.files import parse_json, remove_stale_temporaries, with_suffix
+from sb3_maddpg.common.persistence.model_files import algorithm_named, save
+from sb3_maddpg.common.persistence.normalization import set_vec_normalize_statistics, vec_normalize_statistics
+from sb3_maddpg.common.persistence.plain import MANIFEST_MEMBER, from_plain, to_plain
 from sb3_maddpg.common.vec_env import BatchedVecEnv
 
 #: The zip member of a checkpoint that holds its resume state.
@@ -146,7 +146,7 @@ def save_checkpoint(model: BaseAlgorithm, path: str | pathlib.Path, replay_buffe
         replay_buffer_path = with_suffix(replay_buffer_path, "pkl")
         model.save_replay_buffer(replay_buffer_path)
         state["replay_buffer"] = replay_buffer_path.name
-    save_model(model, path, extra_members={RESUME_MEMBER: json.dumps(state).encode()})
+    save(model, path, extra_members={RESUME_MEMBER: json.dumps(state).encode()})
 
 
 def read_resume_state(path: str | pathlib.Path) -> dict[str, Any]:
@@ -158,7 +158,7 @@ def read_resume_state(path: str | pathlib.Path) -> dict[str, Any]:
         if RESUME_MEMBER not in zf.namelist():
             raise ValueError(
                 f"{path} is a model file but not a resumable checkpoint (no replay buffer, RNG or env state): "
-                "write checkpoints with sb3_maddpg.common.checkpoints.ResumableCheckpointCallback "
+                "write checkpoints with sb3_maddpg.common.persistence.ResumableCheckpointCallback "
                 "(`sb3-maddpg train --save-freq N` does)."
             )
         state = parse_json(zf.read(RESUME_MEMBER), f"{path} (member {RESUME_MEMBER!r})")
@@ -248,7 +248,7 @@ def resume(
 
     :param path: a checkpoint written by :class:`ResumableCheckpointCallback`, or a folder of them
     :param env: the training env, made as for the interrupted run (same VecEnv kind and count)
-    :param algorithm: the class (default: the one the checkpoint records)
+    :param algorithm: the class (default: the one the checkpoint records, among the imported algorithms)
     :param device: the torch device
     :param allow_pickle: :meth:`~sb3_maddpg.maddpg.MADDPG.load`'s opt-in (needed only for entries
         without a plain form)
@@ -261,11 +261,11 @@ def resume(
     remove_stale_temporaries(path.parent)
     state = read_resume_state(path)
     if algorithm is None:
-        from sb3_maddpg.zoo.registration import ZOO_ALGOS
-
-        algorithm = {cls.__name__: cls for cls in ZOO_ALGOS.values()}.get(state["algorithm"])
+        algorithm = algorithm_named(state["algorithm"])  # the algorithms register themselves when defined
         if algorithm is None:
-            raise ValueError(f"{path} holds a {state['algorithm']} model: pass its class as algorithm=.")
+            raise ValueError(
+                f"{path} holds a {state['algorithm']} model: pass its class as algorithm= (or import it first)."
+            )
     model = algorithm.load(path, env=env, device=device, force_reset=False, allow_pickle=allow_pickle, **kwargs)
     if state.get("replay_buffer"):
         if not (path.parent / state["replay_buffer"]).exists():

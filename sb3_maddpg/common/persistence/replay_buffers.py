@@ -21,16 +21,30 @@ import inspect
 import io
 import json
 import math
+import pathlib
 import zipfile
 import zlib
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.save_util import load_from_pkl
 
-from sb3_maddpg.common.load_limits import LIMITS, parse_json
-from sb3_maddpg.common.safe_serialization import from_plain, resolve_class
+from sb3_maddpg.common.buffers import check_replay_buffer_fits
+from sb3_maddpg.common.persistence.files import LIMITS, PathLike, parse_json, write_atomically
+from sb3_maddpg.common.persistence.plain import (
+    FORMAT_VERSION,
+    NoPlainForm,
+    PickleRequiredError,
+    class_name,
+    from_plain,
+    opt_in_hint,
+    pickle_allowed,
+    resolve_class,
+    to_plain,
+)
 
 #: The ``.npz`` member of a saved replay buffer that holds its plain metadata.
 BUFFER_METADATA = "__sb3_maddpg_metadata__"
@@ -182,7 +196,7 @@ def read_buffer_arrays(
         _fail(
             source,
             f"its arrays unpack to {total:,} bytes, above the limit of {LIMITS.max_buffer_bytes:,} "
-            "(sb3_maddpg.common.load_limits.LIMITS.max_buffer_bytes)",
+            "(sb3_maddpg.common.persistence.LIMITS.max_buffer_bytes)",
         )
     for name, (shape, dtype) in headers.items():
         if dtype.hasobject:
@@ -271,3 +285,111 @@ def read_buffer_file(file: Any, source: str) -> tuple[ReplayBuffer, dict[str, An
     vars(buffer).update(attributes)
     vars(buffer).update(arrays)
     return buffer, metadata
+
+
+# -- writing and reading a model's buffer --------------------------------------------------------------
+def write_replay_buffer(buffer: ReplayBuffer, path: PathLike, num_timesteps: int | None = None) -> None:
+    """Save a replay buffer as NumPy arrays (a ``.npz`` of its filled rows, see
+    this module) and plain metadata, atomically.
+
+    SB3's path convention is kept (``.pkl`` is added when the path has none) so that SB3's and
+    rl-zoo3's file names still work; the content is a ``.npz`` archive, which
+    :func:`read_replay_buffer` loads with ``allow_pickle=False``.
+
+    :param buffer: the buffer
+    :param path: the destination
+    :param num_timesteps: the model's step count, recorded so that a buffer is matched to its model
+    """
+    arrays = {name for name, value in vars(buffer).items() if isinstance(value, np.ndarray)}
+    try:
+        attributes = {name: to_plain(value) for name, value in vars(buffer).items() if name not in arrays}
+    except NoPlainForm as error:
+        raise ValueError(
+            f"The replay buffer's attributes have no plain form ({error}); save it with "
+            "stable_baselines3.common.save_util.save_to_pkl if you accept that loading it will need allow_pickle=True."
+        ) from None
+    metadata = {
+        "format_version": FORMAT_VERSION,
+        "class": class_name(type(buffer)),
+        "num_timesteps": num_timesteps,
+        "attributes": attributes,
+    }
+
+    def write(target: PathLike) -> None:
+        file = target if isinstance(target, io.BufferedIOBase) else open(target, "wb")  # noqa: SIM115
+        try:
+            write_buffer_file(file, buffer, metadata)
+        finally:
+            if file is not target:
+                file.close()
+
+    write_atomically(path, "pkl", write)
+
+
+def _buffer_path(path: PathLike) -> PathLike:
+    if isinstance(path, io.BufferedIOBase):
+        return path
+    path = pathlib.Path(path)
+    if not path.exists() and not path.suffix and path.with_suffix(".pkl").exists():
+        return path.with_suffix(".pkl")
+    if not path.exists():
+        raise FileNotFoundError(f"No replay buffer at {path}.")
+    return path
+
+
+def read_replay_buffer(
+    path: PathLike, allow_pickle: bool | None = None, loader: str = "load_replay_buffer"
+) -> tuple[ReplayBuffer, dict[str, Any]]:
+    """Load a replay buffer written by :func:`write_replay_buffer`, running no code from the file.
+
+    A ``.npz`` buffer is checked against its own metadata before any array is unpacked
+    (:func:`read_buffer_file`). A pickled buffer (SB3's format, and
+    sb3-maddpg's before this one) is unpickled only with the opt-in.
+
+    :return: the buffer and its metadata (empty for a pickled buffer)
+    :raises PickleRequiredError: for a pickled buffer without the opt-in
+    """
+    path = _buffer_path(path)
+    file = path if isinstance(path, io.BufferedIOBase) else open(path, "rb")  # noqa: SIM115
+    try:
+        start = file.tell()
+        is_npz = file.read(4) == b"PK\x03\x04"
+        file.seek(start)
+        if not is_npz:
+            if not pickle_allowed(allow_pickle):
+                raise PickleRequiredError(f"{path} is a pickled replay buffer. {opt_in_hint(loader)}")
+            buffer = load_from_pkl(file)
+            if not isinstance(buffer, ReplayBuffer):
+                raise ValueError(f"{path} holds a {type(buffer).__name__}, not a replay buffer.")
+            return buffer, {}
+        buffer, metadata = read_buffer_file(file, "the replay buffer file" if file is path else str(path))
+    finally:
+        if file is not path:
+            file.close()
+    return buffer, metadata
+
+
+def read_replay_buffer_into(
+    model: BaseAlgorithm, path: PathLike, allow_pickle: bool | None = None, check_timesteps: bool = True
+) -> None:
+    """The body of ``load_replay_buffer``: read safely, check the fit, and install the buffer.
+
+    :param model: the model the buffer goes into
+    :param path: the file
+    :param allow_pickle: the opt-in for pickled buffers
+    :param check_timesteps: refuse a buffer saved at another step than the (trained) model's
+    """
+    loader = f"{type(model).__name__}.load_replay_buffer"
+    source = "the replay buffer file" if isinstance(path, io.BufferedIOBase) else str(path)
+    buffer, metadata = read_replay_buffer(path, allow_pickle, loader)
+    saved_at = metadata.get("num_timesteps")
+    if check_timesteps and saved_at is not None and model.num_timesteps > 0 and saved_at != model.num_timesteps:
+        raise ValueError(
+            f"{source} was saved at step {saved_at}, but this model is at step {model.num_timesteps}: they are not "
+            "one checkpoint (rl-zoo3's -i loads whatever replay_buffer.pkl lies beside the model). Load the buffer "
+            "saved with this model, resume with sb3_maddpg.common.persistence.resume (sb3-maddpg train --resume), "
+            "or pass check_timesteps=False to use this buffer anyway."
+        )
+    check_replay_buffer_fits(buffer, model, source)
+    buffer.device = model.device
+    model.replay_buffer = buffer

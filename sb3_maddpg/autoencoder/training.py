@@ -1,7 +1,7 @@
 """Training observation autoencoders: the data from random play, and the rover paper's recipe.
 
-The networks, their files and the policy's :class:`~sb3_maddpg.common.autoencoder.LatentEncoder`
-are in :mod:`sb3_maddpg.common.autoencoder`; here:
+The networks, their files and the policy's :class:`~sb3_maddpg.autoencoder.networks.LatentEncoder`
+are in :mod:`sb3_maddpg.autoencoder.networks`; here:
 
 - :func:`collect_observations`: random play on any PettingZoo ``ParallelEnv``, every agent's
   observation stacked into one array;
@@ -23,7 +23,7 @@ import numpy as np
 import torch as th
 from torch import nn
 
-from sb3_maddpg.common.autoencoder import DEFAULT_HIDDEN_DIMS, ObservationAutoencoder
+from sb3_maddpg.autoencoder.networks import DEFAULT_HIDDEN_DIMS, ObservationAutoencoder
 
 #: ``policy(agent, observation, rng) -> action``; ``None`` samples each agent's action space.
 RandomPolicy = Callable[[str, np.ndarray, np.random.Generator], Any]

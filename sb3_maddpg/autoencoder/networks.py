@@ -2,14 +2,14 @@
 
 The rover paper pretrains an autoencoder on observations from random play, then feeds the encoder's
 latent to each agent's actor and critic instead of the raw observation. The pieces (the data and
-the training are in :mod:`sb3_maddpg.common.autoencoder_training`):
+the training are in :mod:`sb3_maddpg.autoencoder.training`):
 
-- :func:`~sb3_maddpg.common.autoencoder_training.collect_observations`: random play on any
+- :func:`~sb3_maddpg.autoencoder.training.collect_observations`: random play on any
   PettingZoo ``ParallelEnv``, every agent's observation stacked into one array;
 - :class:`ObservationAutoencoder`: encoder ``obs_dim -> 1024 -> 256 -> 64 -> 32 -> latent`` and
   the mirrored decoder, LeakyReLU between layers; :meth:`~ObservationAutoencoder.save` and
   :meth:`~ObservationAutoencoder.load`;
-- :func:`~sb3_maddpg.common.autoencoder_training.train_autoencoder`: L1 loss, Adam (lr 1e-4,
+- :func:`~sb3_maddpg.autoencoder.training.train_autoencoder`: L1 loss, Adam (lr 1e-4,
   weight decay 1e-5), batch 64, 200 epochs, reshuffled every epoch; returns the train and test
   loss per epoch;
 - :class:`LatentEncoder`: the trained encoder as a self-contained module for a policy's
@@ -18,8 +18,7 @@ the training are in :mod:`sb3_maddpg.common.autoencoder_training`):
 
 Example::
 
-    from sb3_maddpg.common.autoencoder import LatentEncoder
-    from sb3_maddpg.common.autoencoder_training import collect_observations, train_autoencoder
+    from sb3_maddpg.autoencoder import LatentEncoder, collect_observations, train_autoencoder
     from sb3_maddpg.envs.rover.rover_domain_v0 import parallel_env
 
     observations = collect_observations(parallel_env(rover_spawn="uniform"), n_episodes=500, seed=0)

@@ -37,6 +37,9 @@ FORMAT_VERSION = 1
 ALLOW_PICKLE_ENV_VAR = "SB3_MADDPG_ALLOW_PICKLE"
 #: Modules whose classes may be named by a file (besides the explicit allowlist): the package's own.
 OWN_PACKAGE = "sb3_maddpg"
+#: Value classes of optional packages, allowed by name so that nothing here imports them: rl-zoo3's
+#: ``"lin_<x>"`` learning rates (its module is imported only when a file names the class).
+OPTIONAL_STATE_CLASSES = frozenset({"rl_zoo3.utils:SimpleLinearSchedule"})
 
 
 class NoPlainForm(TypeError):
@@ -73,31 +76,23 @@ def register_safe_class(cls: type, restore_state: bool = False) -> type:
     return cls
 
 
+@functools.cache
 def _register_defaults() -> None:
+    """SB3's and torch's classes, allowed on first use (so that importing this module imports no more of them)."""
     from stable_baselines3.common import noise, utils
     from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
     from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
 
-    from sb3_maddpg.common.noise import BatchedNormalActionNoise
-    from sb3_maddpg.common.schedules import ExponentialSchedule
-
     for cls in (ReplayBuffer, DictReplayBuffer, TrainFreq, TrainFrequencyUnit, th.device):
         register_safe_class(cls)
-    for cls in (utils.ConstantSchedule, utils.LinearSchedule, utils.FloatSchedule, ExponentialSchedule):
+    for cls in (utils.ConstantSchedule, utils.LinearSchedule, utils.FloatSchedule):
         register_safe_class(cls, restore_state=True)
-    noises = (noise.NormalActionNoise, noise.OrnsteinUhlenbeckActionNoise, noise.VectorizedActionNoise)
-    for cls in (*noises, BatchedNormalActionNoise):
+    for cls in (noise.NormalActionNoise, noise.OrnsteinUhlenbeckActionNoise, noise.VectorizedActionNoise):
         register_safe_class(cls, restore_state=True)
     for module in (th.nn.modules.activation, th.optim):
         for value in vars(module).values():
             if isinstance(value, type) and issubclass(value, (th.nn.Module, th.optim.Optimizer)):
                 register_safe_class(value)
-    try:  # rl-zoo3's "lin_<x>" learning rates
-        from rl_zoo3.utils import SimpleLinearSchedule
-    except ImportError:  # pragma: no cover - rl-zoo3 is an optional extra
-        pass
-    else:
-        register_safe_class(SimpleLinearSchedule, restore_state=True)
 
 
 def resolve_class(name: str) -> type:
@@ -105,23 +100,32 @@ def resolve_class(name: str) -> type:
 
     :raises ValueError: for a name outside the allowlist
     """
-    if not _SAFE_CLASSES:
-        _register_defaults()
+    _register_defaults()
     if name in _SAFE_CLASSES:
         return _SAFE_CLASSES[name]
     module, _, qualname = name.partition(":")
-    if _is_own_module(module) and qualname and "<" not in qualname:
+    if name in OPTIONAL_STATE_CLASSES and _import_optional(module) is not None:
+        return register_safe_class(getattr(importlib.import_module(module), qualname), restore_state=True)
+    if _is_own_module(module) and qualname and "<" not in qualname and _import_optional(module) is not None:
         value: Any = importlib.import_module(module)
         for part in qualname.split("."):  # own attributes only: no getattr, no module __getattr__
             value = vars(value).get(part) if isinstance(value, (type, types.ModuleType)) else None
         # Only a class defined where the name says: an attribute chain reaching an imported class
-        # (``sb3_maddpg.common.persistence:zipfile.ZipFile``) names another module's class.
+        # (``sb3_maddpg.common.persistence.model_files:zipfile.ZipFile``) names another module's class.
         if isinstance(value, type) and value.__module__ == module and value.__qualname__ == qualname:
             return value
     raise ValueError(
         f"The file names the class {name!r}, which is not on the allowlist of classes a file may name. "
-        "If you trust it, call sb3_maddpg.common.safe_serialization.register_safe_class(TheClass) before loading."
+        "If you trust it, call sb3_maddpg.common.persistence.register_safe_class(TheClass) before loading."
     )
+
+
+def _import_optional(module: str) -> types.ModuleType | None:
+    """The module, or ``None`` where it is not there (a module of another version, or an optional package)."""
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        return None
 
 
 def _is_own_module(module: str) -> bool:
@@ -163,7 +167,7 @@ def _space(space: spaces.Space) -> dict[str, Any]:
 
 def _module(module: th.nn.Module) -> dict[str, Any]:
     """A torch module has no general plain form; the package's observation encoder has one."""
-    from sb3_maddpg.common.autoencoder import LatentEncoder
+    from sb3_maddpg.autoencoder.networks import LatentEncoder
 
     if type(module) is not LatentEncoder:
         raise NoPlainForm(f"the module {type(module).__qualname__} has no plain form")
@@ -228,9 +232,8 @@ def to_plain(value: Any) -> Any:
             "args": to_plain(value.args),
             "keywords": to_plain(value.keywords),
         }
-    if not _SAFE_CLASSES:
-        _register_defaults()
-    if type(value) in _STATE_CLASSES:
+    _register_defaults()
+    if type(value) in _STATE_CLASSES or class_name(type(value)) in OPTIONAL_STATE_CLASSES:
         return {PLAIN: "object", "class": class_name(type(value)), "state": to_plain(dict(vars(value)))}
     raise NoPlainForm(f"{type(value).__module__}.{type(value).__qualname__} has no plain form")
 
@@ -259,7 +262,7 @@ def _state_class(name: str) -> type:
 
 
 def _latent_encoder_from_plain(item: dict) -> Any:
-    from sb3_maddpg.common.autoencoder import LatentEncoder
+    from sb3_maddpg.autoencoder.networks import LatentEncoder
 
     return LatentEncoder(**from_plain(item["config"]), frozen=item["frozen"], weights=from_plain(item["weights"]))
 

@@ -3,7 +3,7 @@
 An env of this package steps as a function of its actions and of its own NumPy generators. So
 the generators' states before the current episode's reset, and the actions since, rebuild the env
 exactly: a resumed run resets the env to those generator states and replays the actions
-(:mod:`sb3_maddpg.common.checkpoints` saves and reads the records).
+(:mod:`sb3_maddpg.common.persistence.checkpoints` saves and reads the records).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 
-from sb3_maddpg.common.safe_serialization import from_plain, to_plain
+from sb3_maddpg.common.persistence.plain import from_plain, to_plain
 from sb3_maddpg.common.vec_env import BatchedVecEnv
 
 
@@ -98,7 +98,7 @@ class EpisodeRecorder(gym.Wrapper):
         return self.env.step(action)
 
     def episode_record(self) -> dict[str, Any]:
-        """The record in plain data (see :mod:`~sb3_maddpg.common.safe_serialization`)."""
+        """The record in plain data (see :mod:`~sb3_maddpg.common.persistence.plain`)."""
         return to_plain(self.record)
 
     def replay_episode(self, record: dict[str, Any]) -> tuple[np.ndarray, bool]:
@@ -134,7 +134,7 @@ def add_episode_recorders(model: BaseAlgorithm) -> bool:
 
     A ``DummyVecEnv``'s envs are wrapped in place; the current episode of each is the one its
     seeded reset began (SB3 seeds env ``i`` with ``seed + i``). A ``BatchedVecEnv`` needs none: a
-    checkpoint holds its state itself (:mod:`~sb3_maddpg.common.batch_state`). Other VecEnvs must
+    checkpoint holds its state itself (:mod:`~sb3_maddpg.common.persistence.batch_state`). Other VecEnvs must
     have been made with the recorder.
 
     :return: whether every env's state can be rebuilt at a checkpoint

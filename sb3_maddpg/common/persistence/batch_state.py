@@ -13,7 +13,7 @@ place (so views of them, such as the particle world's complex positions, stay vi
 by their states, the rest by assignment. It refuses a state of another env kind, number of worlds
 or options (:class:`StateMismatch`) before it changes anything.
 
-Only :func:`~sb3_maddpg.common.safe_serialization.to_plain` forms are stored, so reading a
+Only :func:`~sb3_maddpg.common.persistence.plain.to_plain` forms are stored, so reading a
 checkpoint runs no code from it.
 """
 
@@ -25,8 +25,8 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-from sb3_maddpg.common import episodes
-from sb3_maddpg.common.safe_serialization import NoPlainForm, class_name, from_plain, to_plain
+from sb3_maddpg.common.persistence import episodes
+from sb3_maddpg.common.persistence.plain import NoPlainForm, class_name, from_plain, to_plain
 from sb3_maddpg.common.vec_env import BatchedVecEnv
 
 #: The classes whose objects' attributes are walked: this package's (the envs are ``sb3_maddpg.envs``).
