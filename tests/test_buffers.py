@@ -203,7 +203,7 @@ def test_sub_policies_are_an_argument_of_add_exactly_with_ensembles():
 
 @pytest.mark.parametrize("n_sub_policies", [1, 2])
 def test_a_buffer_file_of_an_earlier_version_loads_without_its_current_sub_policies(tmp_path, n_sub_policies):
-    from sb3_maddpg.common.persistence import read_replay_buffer, write_replay_buffer
+    from sb3_maddpg.common.persistence.replay_buffers import read_replay_buffer, write_replay_buffer
 
     buffer = MultiAgentReplayBuffer(10, OBS, ACT, device="cpu", n_sub_policies=n_sub_policies)
     sub_policies = np.ones((1, 3), np.int64) if n_sub_policies > 1 else None
