@@ -1,4 +1,4 @@
-"""What ``benchmark.py``, ``benchmark_evaluate.py``, ``benchmark_stats.py`` and ``results_pages.py`` share.
+"""What the benchmark's scripts (``benchmark*.py`` and ``results_pages.py``) share.
 
 - :func:`write_text_atomically`: a file is either absent or complete (a killed benchmark never
   leaves a half-written result that would count as finished);

@@ -16,6 +16,16 @@ same episodes once per task (``algorithm`` ``random``, seed 0). Before the runs 
 machine (a float32 matmul of the update's size on one thread, ``time_to_headline.matmul_gflops``),
 since machines of one kind differ by two times and more.
 
+After the runs, the competitive tasks (keep-away, physical deception, predator-prey, covert
+communication: ``CROSSPLAY_TEAMS``) get a cross-play, since self-play (one algorithm's adversaries
+against its own good agents) cannot show the MADDPG paper's effect (Figure 5, Tables 3 and 4): for
+each task and seed, every ordered pair ``(X, Y)`` of the algorithms with a finished run there (self-play
+included) puts ``X``'s final model on the task's cross-play team (the adversaries; Eve in covert
+communication) and ``Y``'s on the other agents, on the same held-out episodes, with the same metrics
+and each role's mean agent return (``team_return``, ``other_return``). Each model sees observations
+normalised with its own run's final ``VecNormalize`` statistics (``benchmark_crossplay.py``: one
+process per task and seed, ``--jobs`` at a time, a progress line per pairing).
+
 Files under ``--out`` (default ``results/benchmark``):
 
 - ``runs/<algo>/<env>/seed<S>/``: the run's ``logs/`` (rl-zoo3's ``-f`` folder), ``train.log``,
@@ -28,7 +38,15 @@ Files under ``--out`` (default ``results/benchmark``):
 - ``curves.csv``: the learning curves, one row per run, source, step and metric (``source``
   ``monitor``: training episodes, binned; ``eval``: rl-zoo3's ``--eval-freq`` evaluations);
 - ``machine.json``: the matmul speed of this invocation (each run's row keeps the speed measured
-  by the invocation that ran it).
+  by the invocation that ran it);
+- ``crossplay/<env>/seed<S>/<X>-vs-<Y>.json``: a pairing's metrics with the SHA-256 of both models,
+  written atomically as it finishes; a second invocation skips a pairing whose file is complete, made
+  for the same ``--episodes`` and ``--episode-seed``, and of the runs' current models (a run trained
+  again gets its pairings evaluated again);
+- ``crossplay.csv``: one row per pairing and metric: ``env_id, seed, team, team_algorithm,
+  other_algorithm, metric, value, episodes`` (``team``: the cross-play team, acted by ``team_algorithm``;
+  the other agents by ``other_algorithm``). It is a table of its own, so that ``benchmark.csv`` keeps
+  one row per run and metric; ``benchmark_stats.py`` reads it from beside ``benchmark.csv``.
 
 A finished run made with other settings (``-n``, ``--params``, episodes...) is an error, not a
 silent mix: use another ``--out``, or delete the run's folder to redo it.
@@ -51,6 +69,8 @@ import gymnasium as gym
 import pandas as pd
 import yaml
 from _common import dashed, write_text_atomically
+from benchmark_crossplay import file_digest, pairing_file
+from benchmark_evaluate import model_path
 from time_to_headline import matmul_gflops
 
 import sb3_maddpg  # noqa: F401  (registers the env ids)
@@ -63,6 +83,16 @@ MPE_IDS = [
 ]
 COLUMNS = ["algorithm", "env_id", "seed", "metric", "value", "steps", "updates", "wall_s", "cpu_s", "matmul_gflops"]
 CURVE_COLUMNS = ["algorithm", "env_id", "seed", "source", "steps", "metric", "value"]
+CROSSPLAY_COLUMNS = ["env_id", "seed", "team", "team_algorithm", "other_algorithm", "metric", "value", "episodes"]
+#: The competitive tasks' cross-play team (``agent_spec.teams``): its agents act with one algorithm's model, the
+#: others with another's, as in the MADDPG paper's Figure 5 and Tables 3 and 4. Keep-away, physical deception and
+#: predator-prey: the adversaries; covert communication: Eve (against Alice and Bob).
+CROSSPLAY_TEAMS = {
+    "sb3_maddpg/SimplePush-v0": "adversary",
+    "sb3_maddpg/SimpleAdversary-v0": "adversary",
+    "sb3_maddpg/SimpleTag-v0": "adversary",
+    "sb3_maddpg/SimpleCrypto-v0": "eve",
+}
 #: The settings that change what a run computes: a finished run is reused only under the same ones.
 SETTINGS = ("n_timesteps", "params", "episodes", "episode_seed", "eval_freq", "eval_episodes", "curve_points")
 
@@ -182,6 +212,128 @@ def do_run(run: Run, options: argparse.Namespace, settings: dict, gflops: float)
     return result
 
 
+@dataclass(frozen=True)
+class Pairing:
+    """One cross-play evaluation: ``team_algo``'s model acts the task's cross-play team, ``other_algo``'s the
+    other agents (the same algorithm twice: self-play), both from the runs of ``seed``."""
+
+    env_id: str
+    seed: int
+    team_algo: str
+    other_algo: str
+
+    def folder(self, out: pathlib.Path) -> pathlib.Path:
+        return out / "crossplay" / dashed(self.env_id) / f"seed{self.seed}"
+
+    def path(self, out: pathlib.Path) -> pathlib.Path:
+        return pairing_file(self.folder(out), self.team_algo, self.other_algo)
+
+    def __str__(self) -> str:
+        team = CROSSPLAY_TEAMS[self.env_id]
+        return f"{self.env_id} seed {self.seed}: {team} {self.team_algo} vs others {self.other_algo}"
+
+
+def model_digests(runs: list[Run], out: pathlib.Path) -> dict[Run, str]:
+    """The SHA-256 of each finished run's final model (of the runs given)."""
+    return {
+        run: file_digest(model_path(run.folder(out), run.algo, run.env_id))
+        for run in runs
+        if (run.folder(out) / "result.json").exists()
+    }
+
+
+def crossplay_grid(runs: list[Run], out: pathlib.Path) -> tuple[list[Pairing], dict[Run, str]]:
+    """Every ordered pair (self-play too) of the algorithms with a finished run of each competitive task and seed,
+    and the finished runs' model digests."""
+    competitive = [run for run in runs if run.env_id in CROSSPLAY_TEAMS and run.algo != "random"]
+    digests = model_digests(competitive, out)
+    pairings = []
+    for env_id, seed in dict.fromkeys((run.env_id, run.seed) for run in competitive):
+        algos = [run.algo for run in digests if (run.env_id, run.seed) == (env_id, seed)]
+        pairings += [Pairing(env_id, seed, team, other) for team in algos for other in algos]
+    return pairings, digests
+
+
+def pairing_done(pairing: Pairing, out: pathlib.Path, digests: dict[Run, str], settings: dict) -> bool:
+    """Whether the pairing's JSON exists, complete, for the same held-out episodes and the runs' current models
+    (a run trained again, after a kill, gets its pairings evaluated again)."""
+    try:
+        result = json.loads(pairing.path(out).read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        return False
+    team_run, other_run = (Run(algo, pairing.env_id, pairing.seed) for algo in (pairing.team_algo, pairing.other_algo))
+    return (
+        result.get("models") == {"team": digests.get(team_run), "other": digests.get(other_run)}
+        and result.get("episodes") == settings["episodes"]
+        and result.get("episode_seed") == settings["episode_seed"]
+    )
+
+
+def do_crossplay(pairings: list[Pairing], options: argparse.Namespace) -> list[dict]:
+    """Evaluate the pairings of one task and seed in a process of their own: their results."""
+    env_id, seed = pairings[0].env_id, pairings[0].seed
+    algos = list(dict.fromkeys(algo for pairing in pairings for algo in (pairing.team_algo, pairing.other_algo)))
+    folder = pairings[0].folder(options.out)
+    folder.mkdir(parents=True, exist_ok=True)
+    runs = [f"{algo}={Run(algo, env_id, seed).folder(options.out)}" for algo in algos]
+    command = [sys.executable, str(HERE / "benchmark_crossplay.py"), str(folder), "--env", env_id, "--seed", str(seed)]
+    command += ["--team", CROSSPLAY_TEAMS[env_id], "--runs", *runs]
+    command += ["--pairs", *(f"{pairing.team_algo}:{pairing.other_algo}" for pairing in pairings)]
+    command += ["--episodes", str(options.episodes), "--episode-seed", str(options.episode_seed)]
+    command += ["--threads", str(options.threads)]
+    code, _, _ = measured(command, folder / "crossplay.log", options.threads)
+    if code != 0:
+        raise RuntimeError(f"cross-play exited with {code}: see {folder / 'crossplay.log'}")
+    return [json.loads(pairing.path(options.out).read_text()) for pairing in pairings]
+
+
+def crossplay_line(done: int, total: int, pairing: Pairing, result: dict) -> str:
+    metrics = ", ".join(f"{metric}={value:.4g}" for metric, value in result["metrics"].items())
+    return f"[crossplay {done}/{total}] {pairing}: {metrics}"
+
+
+def run_crossplay(pairings: list[Pairing], options: argparse.Namespace) -> list[Pairing]:
+    """Evaluate ``pairings``, one process per task and seed, ``options.jobs`` at a time, printing a line per
+    pairing; the pairings that failed."""
+    groups: dict[tuple[str, int], list[Pairing]] = {}
+    for pairing in pairings:
+        groups.setdefault((pairing.env_id, pairing.seed), []).append(pairing)
+    failed, done = [], 0
+    with concurrent.futures.ThreadPoolExecutor(max_workers=options.jobs) as pool:
+        futures = {pool.submit(do_crossplay, group, options): group for group in groups.values()}
+        for future in concurrent.futures.as_completed(futures):
+            group = futures[future]
+            try:
+                results = future.result()
+            except Exception as error:  # reported; the other tasks and seeds go on
+                failed += group
+                for pairing in group:
+                    done += 1
+                    print(f"[crossplay {done}/{len(pairings)}] {pairing}: FAILED: {error}", flush=True)
+                continue
+            for pairing, result in zip(group, results, strict=True):
+                done += 1
+                print(crossplay_line(done, len(pairings), pairing, result), flush=True)
+    return failed
+
+
+def write_crossplay_table(out: pathlib.Path, pairings: list[Pairing], settings: dict, digests: dict) -> pd.DataFrame:
+    """``crossplay.csv``: one row per finished pairing and metric (atomically)."""
+    rows = []
+    for pairing in pairings:
+        if not pairing_done(pairing, out, digests, settings):
+            continue
+        result = json.loads(pairing.path(out).read_text())
+        common = {key: result[key] for key in ("env_id", "seed", "team", "team_algorithm", "other_algorithm")}
+        rows += [
+            {**common, "metric": metric, "value": value, "episodes": result["episodes"]}
+            for metric, value in result["metrics"].items()
+        ]
+    table = pd.DataFrame(rows, columns=CROSSPLAY_COLUMNS)
+    write_text_atomically(out / "crossplay.csv", table.to_csv(index=False))
+    return table
+
+
 def write_tables(out: pathlib.Path) -> pd.DataFrame:
     """``benchmark.csv`` and ``curves.csv`` from every finished run under ``out`` (atomically)."""
     rows, curves = [], []
@@ -264,9 +416,22 @@ def main(argv: list[str] | None = None) -> int:
         gflops = machine[f"matmul_gflops_{options.threads}_threads"]["median"]
         failed = run_grid(pending, options, settings, gflops)
     write_tables(options.out)
+    pairings, digests = crossplay_grid(grid, options.out)
+    failed_pairings = []
+    if pairings:
+        pending_pairings = [p for p in pairings if not pairing_done(p, options.out, digests, settings)]
+        print(
+            f"{len(pairings) - len(pending_pairings)} of {len(pairings)} cross-play pairings finished before; "
+            f"{len(pending_pairings)} to evaluate",
+            flush=True,
+        )
+        failed_pairings = run_crossplay(pending_pairings, options)
+        write_crossplay_table(options.out, pairings, settings, digests)
     if failed:
         print(f"{len(failed)} runs failed (run the same command again to redo them): {[str(r) for r in failed]}")
-    return 1 if failed else 0
+    if failed_pairings:
+        print(f"{len(failed_pairings)} cross-play pairings failed (run the same command again to redo them)")
+    return 1 if failed or failed_pairings else 0
 
 
 if __name__ == "__main__":

@@ -34,7 +34,7 @@ import torch as th
 import yaml
 from _common import dashed, write_text_atomically
 from stable_baselines3.common.monitor import load_results
-from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import sb3_maddpg  # noqa: F401  (registers the env ids)
 from sb3_maddpg.common.evaluation import RandomPolicy, evaluate_agents
@@ -94,15 +94,23 @@ def evaluate(policy: Any, env: SuccessRecorder, episodes: int, episode_seed: int
     return summary
 
 
+def model_path(run_dir: pathlib.Path, algo: str, env_id: str) -> pathlib.Path:
+    """The run's final model (rl-zoo3 saves it as ``<env>.zip`` in the experiment's folder)."""
+    return run_folder(run_dir, algo, env_id) / f"{dashed(env_id)}.zip"
+
+
+def run_statistics(run_dir: pathlib.Path, algo: str, env_id: str, env: gym.Env) -> VecNormalize | None:
+    """The run's final ``VecNormalize`` statistics around ``env`` (``None`` where its entry does not normalise)."""
+    statistics = run_folder(run_dir, algo, env_id) / dashed(env_id) / "vecnormalize.json"
+    return read_vec_normalize(statistics, DummyVecEnv([lambda: env])) if statistics.exists() else None
+
+
 def evaluate_model(run_dir: pathlib.Path, algo: str, env_id: str, episodes: int, episode_seed: int) -> dict:
     """The final model's metrics, steps and updates, in the env and under the statistics of its run."""
-    folder = run_folder(run_dir, algo, env_id)
-    model = ZOO_ALGOS[algo].load(folder / f"{dashed(env_id)}.zip", device="cpu")
-    env_kwargs = run_env_kwargs(folder, env_id)
+    model = ZOO_ALGOS[algo].load(model_path(run_dir, algo, env_id), device="cpu")
+    env_kwargs = run_env_kwargs(run_folder(run_dir, algo, env_id), env_id)
     env = SuccessRecorder(gym.make(env_id, **env_kwargs))
-    statistics = folder / dashed(env_id) / "vecnormalize.json"
-    vec_normalize = read_vec_normalize(statistics, DummyVecEnv([lambda: env])) if statistics.exists() else None
-    metrics = evaluate(model, env, episodes, episode_seed, vec_normalize)
+    metrics = evaluate(model, env, episodes, episode_seed, run_statistics(run_dir, algo, env_id, env))
     return {"steps": model.num_timesteps, "updates": model._n_updates, "env_kwargs": env_kwargs, "metrics": metrics}
 
 

@@ -20,8 +20,21 @@ or one team's success against the other in a competitive task, where one algorit
 teams) gets its mean and IQM, but no probability of improvement or profile. The random policy is one
 run: its mean and IQM are that run's value, without an interval.
 
+From ``crossplay.csv`` (beside the table, or ``--crossplay``), per competitive task and role (``role``:
+the cross-play team, e.g. ``adversary``, or ``other``: the other agents), over the seeds:
+
+- the MADDPG paper's Figure 5 score of each algorithm (per seed, the role's return in each pairing
+  rescaled to [0, 1] between the role's worst and best pairing, averaged over the opponents faced):
+  mean and IQM with intervals, and MADDPG's probability of improvement over IDDPG and MATD3 on it;
+- a direct comparison: MADDPG's return in the role minus the baseline's in the same role against
+  the same opponent (the other team fixed), averaged over opponents (``return_advantage_over_<algo>``;
+  positive: MADDPG's team does better), mean and IQM with intervals.
+
 Files under ``--out`` (default: ``stats`` beside the CSV): ``summary.csv`` (one row per task, metric,
 algorithm and statistic: ``env_id, metric, better, algorithm, statistic, value, low, high, runs``),
+``crossplay_scores.csv`` (the Figure 5 scores per seed: ``env_id, team, seed, role, algorithm, value``),
+``crossplay_summary.csv`` (``env_id, team, role, measure, algorithm, statistic, value, low, high,
+runs``; ``measure``: ``normalised_score`` or ``return_advantage_over_<algo>``),
 ``<env>_profiles.png`` and ``<env>_curves.png``. Bootstrap resamples draw from NumPy's global
 generator, seeded with ``--seed`` before each interval, so the same table gives the same file.
 """
@@ -47,6 +60,9 @@ import matplotlib.pyplot as plt
 BASELINES = ("iddpg", "matd3")
 SUMMARY_COLUMNS = ["env_id", "metric", "better", "algorithm", "statistic", "value", "low", "high", "runs"]
 REQUIRED_COLUMNS = ("algorithm", "env_id", "seed", "metric", "value")
+CROSSPLAY_REQUIRED = ("env_id", "seed", "team", "team_algorithm", "other_algorithm", "metric", "value")
+CROSSPLAY_SUMMARY_COLUMNS = ["env_id", "team", "role", "measure", "algorithm", "statistic", "value", "low", "high"]
+CROSSPLAY_SUMMARY_COLUMNS += ["runs"]
 
 
 def read_table(path: pathlib.Path, required: tuple[str, ...] = REQUIRED_COLUMNS) -> pd.DataFrame:
@@ -135,6 +151,111 @@ def summarise(table: pd.DataFrame, reps: int, seed: int) -> pd.DataFrame:
     for (env_id, metric), task in table.groupby(["env_id", "metric"], sort=True):
         rows += task_rows(env_id, metric, run_scores(task), reps, seed)
     return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
+
+
+def role_returns(crossplay: pd.DataFrame) -> pd.DataFrame:
+    """Each pairing's two role returns as rows ``env_id, team, seed, role, algorithm, opponent, value``: role
+    ``<team>`` (the cross-play team, ``team_return``, played by ``team_algorithm``) and ``other`` (the other
+    agents, ``other_return``, played by ``other_algorithm``)."""
+    frames = []
+    for metric, role, algorithm, opponent in (
+        ("team_return", None, "team_algorithm", "other_algorithm"),
+        ("other_return", "other", "other_algorithm", "team_algorithm"),
+    ):
+        rows = crossplay[crossplay.metric == metric]
+        frames.append(
+            pd.DataFrame(
+                {
+                    "env_id": rows.env_id,
+                    "team": rows.team,
+                    "seed": rows.seed,
+                    "role": rows.team if role is None else role,
+                    "algorithm": rows[algorithm],
+                    "opponent": rows[opponent],
+                    "value": rows.value.astype(float),
+                }
+            )
+        )
+    return pd.concat(frames, ignore_index=True)
+
+
+def normalised_scores(crossplay: pd.DataFrame) -> pd.DataFrame:
+    """The MADDPG paper's Figure 5 scores, per task, seed, role and algorithm: the role's return in each pairing
+    of the seed rescaled to [0, 1] between its worst and best pairing (0.5 where all are equal), and averaged
+    over the opponents the algorithm faced in the role (``benchmarks/reproduce.py``'s ``normalised_scores``)."""
+    returns = role_returns(crossplay)
+    keys = ["env_id", "team", "seed", "role"]
+    low = returns.groupby(keys).value.transform("min")
+    high = returns.groupby(keys).value.transform("max")
+    span = (high - low).where(high > low)
+    returns["score"] = ((returns.value - low) / span).fillna(0.5)
+    scores = returns.groupby([*keys, "algorithm"], as_index=False).score.mean()
+    return scores.rename(columns={"score": "value"})
+
+
+def return_advantages(crossplay: pd.DataFrame, baseline: str) -> pd.DataFrame:
+    """MADDPG's return in each role minus ``baseline``'s in the same role against the same opponent (the other
+    team fixed), averaged over the opponents both faced: per task, seed and role."""
+    returns = role_returns(crossplay)
+    keys = ["env_id", "team", "seed", "role", "opponent"]
+    table = returns.pivot_table(index=keys, columns="algorithm", values="value")
+    if "maddpg" not in table or baseline not in table:
+        return pd.DataFrame(columns=["env_id", "team", "seed", "role", "value"])
+    difference = (table["maddpg"] - table[baseline]).dropna().rename("value").reset_index()
+    return difference.groupby(["env_id", "team", "seed", "role"], as_index=False).value.mean()
+
+
+def estimate_rows(base: dict, algo: str, values: np.ndarray, reps: int, seed: int) -> list[dict]:
+    """The mean and IQM of one algorithm's ``(runs, 1)`` values, with intervals from two runs on."""
+    if len(values) < 2:
+        value = float(values.mean())
+        return [
+            {**base, "algorithm": algo, "statistic": statistic, "value": value, "runs": len(values)}
+            for statistic in ("mean", "iqm")
+        ]
+    points, intervals = interval_estimates({algo: values}, mean_and_iqm, reps, seed)
+    return [
+        {
+            **base,
+            "algorithm": algo,
+            "statistic": statistic,
+            "value": points[algo][k],
+            "low": intervals[algo][0, k],
+            "high": intervals[algo][1, k],
+            "runs": len(values),
+        }
+        for k, statistic in enumerate(("mean", "iqm"))
+    ]
+
+
+def summarise_crossplay(crossplay: pd.DataFrame, reps: int, seed: int) -> pd.DataFrame:
+    """Per competitive task and role, over seeds: each algorithm's Figure 5 score (mean and IQM, with intervals)
+    and MADDPG's probability of improvement over each baseline on it; and MADDPG's return advantage over each
+    baseline in the role with the other team fixed (mean and IQM, with intervals; a positive one is MADDPG's)."""
+    rows = []
+    scores = normalised_scores(crossplay)
+    for (env_id, team, role), group in scores.groupby(["env_id", "team", "role"], sort=True):
+        base = {"env_id": env_id, "team": team, "role": role, "measure": "normalised_score"}
+        by_algo = run_scores(group)
+        for algo, values in by_algo.items():
+            rows += estimate_rows(base, algo, values, reps, seed)
+        for other in BASELINES:
+            if "maddpg" in by_algo and other in by_algo and len(by_algo["maddpg"]) > 1 and len(by_algo[other]) > 1:
+                pair = {other: (by_algo["maddpg"], by_algo[other])}
+                points, intervals = interval_estimates(pair, metrics.probability_of_improvement, reps, seed)
+                low, high = np.ravel(intervals[other])[:2]
+                statistic = f"probability_of_improvement_over_{other}"
+                runs = len(by_algo["maddpg"]) + len(by_algo[other])
+                rows.append(
+                    {**base, "algorithm": "maddpg", "statistic": statistic, "value": float(points[other])}
+                    | {"low": low, "high": high, "runs": runs}
+                )
+    for other in BASELINES:
+        advantages = return_advantages(crossplay, other)
+        for (env_id, team, role), group in advantages.groupby(["env_id", "team", "role"], sort=True):
+            base = {"env_id": env_id, "team": team, "role": role, "measure": f"return_advantage_over_{other}"}
+            rows += estimate_rows(base, "maddpg", group.sort_values("seed").value.to_numpy(float)[:, None], reps, seed)
+    return pd.DataFrame(rows, columns=CROSSPLAY_SUMMARY_COLUMNS)
 
 
 def subplots(count: int, title: str) -> tuple[plt.Figure, list[plt.Axes]]:
@@ -235,6 +356,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("table", type=pathlib.Path, help="benchmark.py's benchmark.csv")
     parser.add_argument("--curves", type=pathlib.Path, help="its curves.csv (default: the one beside the table)")
+    parser.add_argument("--crossplay", type=pathlib.Path, help="its crossplay.csv (default: the one beside the table)")
     parser.add_argument("--out", type=pathlib.Path, help="default: stats/ beside the table")
     parser.add_argument("--reps", type=int, default=2000, help="bootstrap resamples (rliable's default: 50,000)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the resampling")
@@ -246,6 +368,14 @@ def main(argv: list[str] | None = None) -> None:
     summary = summarise(table, args.reps, args.seed)
     write_text_atomically(out / "summary.csv", summary.to_csv(index=False))
     print(f"{out / 'summary.csv'}: {len(summary)} rows")
+    crossplay_path = args.crossplay or args.table.with_name("crossplay.csv")
+    if crossplay_path.exists():
+        crossplay = read_table(crossplay_path, CROSSPLAY_REQUIRED)
+        scores = normalised_scores(crossplay)
+        write_text_atomically(out / "crossplay_scores.csv", scores.to_csv(index=False))
+        crossplay_summary = summarise_crossplay(crossplay, args.reps, args.seed)
+        write_text_atomically(out / "crossplay_summary.csv", crossplay_summary.to_csv(index=False))
+        print(f"{out / 'crossplay_summary.csv'}: {len(crossplay_summary)} rows")
     if args.no_figures:
         return
     curves_path = args.curves or args.table.with_name("curves.csv")

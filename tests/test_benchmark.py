@@ -2,8 +2,9 @@
 
 The smoke grid (MADDPG and IDDPG on cooperative navigation, two seeds, 200 steps, 5 evaluation
 episodes) runs ``benchmarks/benchmark.py`` as a user would, then again to check that finished runs
-are skipped and half-written ones redone; the statistics and the pages run on small tables whose
-values can be checked by hand.
+are skipped and half-written ones redone; a competitive smoke grid (keep-away, normalised
+observations) checks the cross-play; the statistics and the pages run on small tables whose values
+can be checked by hand.
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import benchmark  # noqa: E402
+import benchmark_crossplay  # noqa: E402
+import benchmark_evaluate  # noqa: E402
 import benchmark_stats  # noqa: E402
 import results_pages  # noqa: E402
 
@@ -29,9 +32,16 @@ SMOKE = ["--algos", "maddpg", "iddpg", "--envs", ENV_ID, "--seeds", "0", "1", "-
 SMOKE += ["--params", "learning_starts:100", "--curve-points", "4", "--jobs", "1", "--matmul-blocks", "2"]
 
 
-def run_benchmark(out: pathlib.Path) -> str:
-    """``benchmark.py`` on the smoke grid in its own process: its output (it must succeed)."""
-    command = [sys.executable, str(ROOT / "benchmarks" / "benchmark.py"), *SMOKE, "--out", str(out)]
+#: Keep-away with normalised observations (its entry has none), so that each run has statistics of its own.
+COMPETITIVE_ID = "sb3_maddpg/SimplePush-v0"
+CROSSPLAY_SMOKE = ["--algos", "maddpg", "iddpg", "--envs", COMPETITIVE_ID, "--seeds", "0", "1", "-n", "300"]
+CROSSPLAY_SMOKE += ["--episodes", "4", "--params", "learning_starts:100", 'normalize:"dict(norm_obs=True)"']
+CROSSPLAY_SMOKE += ["--curve-points", "4", "--jobs", "1", "--matmul-blocks", "2", "--no-random"]
+
+
+def run_benchmark(out: pathlib.Path, options: list[str] = SMOKE) -> str:
+    """``benchmark.py`` on a smoke grid in its own process: its output (it must succeed)."""
+    command = [sys.executable, str(ROOT / "benchmarks" / "benchmark.py"), *options, "--out", str(out)]
     done = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout + done.stderr
     return done.stdout
@@ -197,6 +207,159 @@ def test_the_statistics_script_writes_the_summary_and_figures(tmp_path):
     (tmp_path / "bad.csv").write_text("algorithm,value\nmaddpg,1\n")
     with pytest.raises(SystemExit, match=r"lacks the columns \['env_id', 'seed', 'metric'\]"):
         benchmark_stats.main([str(tmp_path / "bad.csv")])
+
+
+@pytest.fixture(scope="module")
+def crossplay_smoke(tmp_path_factory):
+    out = tmp_path_factory.mktemp("crossplay")
+    return out, run_benchmark(out, CROSSPLAY_SMOKE)
+
+
+PAIRS = [("iddpg", "iddpg"), ("iddpg", "maddpg"), ("maddpg", "iddpg"), ("maddpg", "maddpg")]
+
+
+def test_the_crossplay_rows_cover_every_ordered_pair_and_seed(crossplay_smoke):
+    out, output = crossplay_smoke
+    table = pd.read_csv(out / "crossplay.csv")
+    assert list(table.columns) == benchmark.CROSSPLAY_COLUMNS
+    assert set(table.team) == {"adversary"} and (table.episodes == 4).all() and table.value.notna().all()
+    pairings = table.groupby(["seed", "team_algorithm", "other_algorithm"]).metric.apply(frozenset)
+    assert sorted(pairings.index) == [(seed, *pair) for seed in (0, 1) for pair in PAIRS]
+    assert len(set(pairings)) == 1 and {"team_return", "other_return", "return/adversary"} <= next(iter(pairings))
+    progress = [line for line in output.splitlines() if line.startswith("[crossplay ")]
+    assert len(progress) == 8 and all("/8] sb3_maddpg/SimplePush-v0 seed " in line for line in progress), output
+    # Self-play is the run's own evaluation: the same episodes, env and statistics give the same figures.
+    selfplay = table[table.team_algorithm == table.other_algorithm]
+    own = pd.read_csv(out / "benchmark.csv").rename(columns={"algorithm": "team_algorithm"})
+    joined = selfplay.merge(own, on=["env_id", "seed", "team_algorithm", "metric"], suffixes=("", "_own"))
+    assert len(joined) == len(selfplay[~selfplay.metric.isin(["team_return", "other_return"])]) > 0
+    np.testing.assert_allclose(joined.value, joined.value_own)
+    # A one-agent team's return is its agent's.
+    wide = table.pivot_table(index=["seed", "team_algorithm", "other_algorithm"], columns="metric", values="value")
+    np.testing.assert_allclose(wide["team_return"], wide["return/adversary"], rtol=1e-5)  # float32 rewards
+    np.testing.assert_allclose(wide["other_return"], wide["return/agent"], rtol=1e-5)
+
+
+def test_a_second_invocation_skips_the_finished_pairings(crossplay_smoke, capsys):
+    out, _ = crossplay_smoke
+    files = sorted(out.glob("crossplay/*/seed*/*-vs-*.json"))
+    stamps = {path: path.stat().st_mtime_ns for path in files}
+    assert len(files) == 8 and benchmark.main([*CROSSPLAY_SMOKE, "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "8 of 8 cross-play pairings finished before; 0 to evaluate" in printed and "[crossplay" not in printed
+    assert {path: path.stat().st_mtime_ns for path in files} == stamps
+
+
+@pytest.mark.slow  # evaluates two pairings again in a process: about 15 s
+def test_a_half_written_or_stale_pairing_is_evaluated_again(crossplay_smoke):
+    out, _ = crossplay_smoke
+    before = pd.read_csv(out / "crossplay.csv")
+    folder = out / "crossplay" / "sb3_maddpg-SimplePush-v0"
+    cut_short, stale = folder / "seed1" / "maddpg-vs-iddpg.json", folder / "seed1" / "iddpg-vs-iddpg.json"
+    cut_short.write_text('{"env_id": ')  # as a non-atomic copy would leave it
+    result = json.loads(stale.read_text())
+    stale.write_text(json.dumps({**result, "models": {"team": "0" * 64, "other": "0" * 64}}))  # a run trained again
+    kept = folder / "seed0" / "maddpg-vs-iddpg.json"
+    kept_at = kept.stat().st_mtime_ns
+    output = run_benchmark(out, CROSSPLAY_SMOKE)
+    assert "6 of 8 cross-play pairings finished before; 2 to evaluate" in output
+    assert kept.stat().st_mtime_ns == kept_at
+    pd.testing.assert_frame_equal(pd.read_csv(out / "crossplay.csv"), before)
+
+
+def test_each_model_acts_on_observations_normalised_with_its_own_runs_statistics(crossplay_smoke):
+    out, _ = crossplay_smoke
+    models, statistics = {}, {}
+    env = benchmark_evaluate.SuccessRecorder(benchmark_evaluate.gym.make(COMPETITIVE_ID))
+    for algo in ("maddpg", "iddpg"):
+        run_dir = benchmark.Run(algo, COMPETITIVE_ID, 0).folder(out)
+        models[algo] = benchmark_evaluate.ZOO_ALGOS[algo].load(
+            benchmark_evaluate.model_path(run_dir, algo, COMPETITIVE_ID), device="cpu"
+        )
+        statistics[algo] = benchmark_evaluate.run_statistics(run_dir, algo, COMPETITIVE_ID, env)
+        assert statistics[algo] is not None and statistics[algo].norm_obs
+    assert not np.allclose(statistics["maddpg"].obs_rms.mean, statistics["iddpg"].obs_rms.mean)
+    in_team = np.array([team == "adversary" for team in env.unwrapped.agent_spec.teams])
+    mix = benchmark_crossplay.TeamMix
+    policy = mix(models["maddpg"], statistics["maddpg"], models["iddpg"], statistics["iddpg"], in_team)
+    observation, _ = env.reset(seed=10_000)
+    action, _ = policy.predict(observation, deterministic=True)
+
+    def act(algo: str, under: str) -> np.ndarray:
+        return models[algo].predict(statistics[under].normalize_obs(observation), deterministic=True)[0]
+
+    np.testing.assert_array_equal(action[in_team], act("maddpg", "maddpg")[in_team])
+    np.testing.assert_array_equal(action[~in_team], act("iddpg", "iddpg")[~in_team])
+    # One run's statistics for both models would have given other actions.
+    assert not np.allclose(action[in_team], act("maddpg", "iddpg")[in_team])
+    assert not np.allclose(action[~in_team], act("iddpg", "maddpg")[~in_team])
+
+
+def synthetic_crossplay() -> pd.DataFrame:
+    """Two seeds of a task whose adversary and agent returns in each pairing can be rescaled by hand."""
+    # (seed, adversary algorithm, agent algorithm): (adversary's return, agent's return)
+    returns = {
+        (0, "maddpg", "maddpg"): (0.0, 0.0),
+        (0, "maddpg", "iddpg"): (4.0, -4.0),
+        (0, "iddpg", "maddpg"): (-2.0, 2.0),
+        (0, "iddpg", "iddpg"): (2.0, -2.0),
+        (1, "maddpg", "maddpg"): (1.0, 1.0),
+        (1, "maddpg", "iddpg"): (3.0, 1.0),
+        (1, "iddpg", "maddpg"): (1.0, 3.0),
+        (1, "iddpg", "iddpg"): (1.0, 1.0),
+    }
+    rows = [
+        {"env_id": COMPETITIVE_ID, "seed": seed, "team": "adversary", "team_algorithm": team, "other_algorithm": other}
+        | {"metric": metric, "value": value, "episodes": 100}
+        for (seed, team, other), pair in returns.items()
+        for metric, value in zip(("team_return", "other_return"), pair, strict=True)
+    ]
+    return pd.DataFrame(rows)
+
+
+def test_the_crossplay_statistics_of_a_small_table_by_hand(tmp_path):
+    scores = benchmark_stats.normalised_scores(synthetic_crossplay()).set_index(["seed", "role", "algorithm"]).value
+    # Seed 0, adversaries: returns 0 and 4 (MADDPG's), -2 and 2 (IDDPG's) between -2 and 4:
+    # (1/3 + 1) / 2 and (0 + 2/3) / 2.
+    assert scores[0, "adversary", "maddpg"] == pytest.approx(2 / 3)
+    assert scores[0, "adversary", "iddpg"] == pytest.approx(1 / 3)
+    # Seed 0, agents: MADDPG's 0 and 2, IDDPG's -4 and -2, between -4 and 2.
+    assert scores[0, "other", "maddpg"] == pytest.approx((4 / 6 + 1) / 2)
+    assert scores[0, "other", "iddpg"] == pytest.approx((0 + 2 / 6) / 2)
+    # Seed 1: MADDPG 1 and 3 between 1 and 3 in both roles, IDDPG 1 and 1.
+    assert scores[1, "adversary", "maddpg"] == pytest.approx(0.5) and scores[1, "other", "iddpg"] == 0
+    summary = benchmark_stats.summarise_crossplay(synthetic_crossplay(), reps=200, seed=0)
+    assert list(summary.columns) == benchmark_stats.CROSSPLAY_SUMMARY_COLUMNS
+
+    def row(role: str, measure: str, algorithm: str, statistic: str) -> pd.Series:
+        found = summary[
+            (summary.role == role)
+            & (summary.measure == measure)
+            & (summary.algorithm == algorithm)
+            & (summary.statistic == statistic)
+        ]
+        assert len(found) == 1, (role, measure, algorithm, statistic)
+        return found.iloc[0]
+
+    mean = row("adversary", "normalised_score", "maddpg", "mean")
+    assert mean.value == pytest.approx((2 / 3 + 0.5) / 2) and mean.runs == 2 and mean.low <= mean.value <= mean.high
+    # MADDPG's adversaries beat IDDPG's on both seeds (2/3 > 1/3, 0.5 > 0): every pair of runs is an improvement.
+    assert row("adversary", "normalised_score", "maddpg", "probability_of_improvement_over_iddpg").value == 1.0
+    # The direct comparison: against MADDPG's agents 0 - (-2), against IDDPG's 4 - 2 (seed 0); 0 and 2 (seed 1).
+    advantage = row("adversary", "return_advantage_over_iddpg", "maddpg", "mean")
+    assert advantage.value == pytest.approx((2 + 1) / 2)
+    # The agents: against MADDPG's adversaries 0 - (-4), against IDDPG's 2 - (-2) (seed 0); 0 and 2 (seed 1).
+    assert row("other", "return_advantage_over_iddpg", "maddpg", "mean").value == pytest.approx((4 + 1) / 2)
+    assert not summary.measure.str.endswith("matd3").any(), "no MATD3 in the table: no comparison with it"
+    synthetic_table().to_csv(tmp_path / "benchmark.csv", index=False)
+    synthetic_crossplay().to_csv(tmp_path / "crossplay.csv", index=False)
+    benchmark_stats.main([str(tmp_path / "benchmark.csv"), "--reps", "100", "--no-figures"])
+    pd.testing.assert_frame_equal(
+        pd.read_csv(tmp_path / "stats" / "crossplay_summary.csv"),
+        benchmark_stats.summarise_crossplay(synthetic_crossplay(), reps=100, seed=0),
+        check_dtype=False,
+    )
+    assert (tmp_path / "stats" / "crossplay_scores.csv").exists()
 
 
 PAGE = """Other tasks
