@@ -1,3 +1,4 @@
+import pytest
 import torch as th
 from torch import nn
 
@@ -63,3 +64,44 @@ def test_clip_grad_norm_per_member_clips_each_member_alone():
 def test_branched_critic_shapes():
     critic = BranchedCritic(3, obs_features=10, act_features=4, branch_size=16, hidden_sizes=[8])
     assert critic(th.randn(3, 5, 14)).shape == (3, 5, 1)
+
+
+def test_forward_split_is_the_mlp_on_the_concatenation():
+    """The first layer from its two blocks of rows equals the layer on the concatenated input (to float
+    rounding: the sum is accumulated in two matmuls instead of one)."""
+    th.manual_seed(0)
+    mlp = BatchedMLP(4, 7 + 3, [16, 16], 1)
+    head, tail = th.randn(4, 9, 7), th.randn(4, 9, 3)
+    th.testing.assert_close(mlp.forward_split(head, tail), mlp(th.cat([head, tail], dim=-1)), rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("changes_per_member", [1, 3])
+def test_the_own_slot_pass_is_the_plain_forward_at_the_changed_input(changes_per_member):
+    """``forward_frozen_with_input_change`` (the actor update's own-slot pass) equals the plain forward on
+    the input with the change added to its columns, in value and in the gradient to the change, to float
+    rounding (``x W + d W_columns`` instead of ``(x + d) W``), reads only the first members, and leaves
+    every weight without a gradient."""
+    th.manual_seed(0)
+    members, batch, head_dim, tail_dim, width = 2, 5, 6, 8, 4
+    mlp = BatchedMLP(members + 1, head_dim + tail_dim, [16, 16], 1)
+    head, tail = th.randn(members, batch, head_dim), th.randn(members, batch, tail_dim)
+    n_changes = members * changes_per_member
+    change = th.randn(n_changes, batch, width, requires_grad=True)
+    slots = th.randint(0, tail_dim - width + 1, (n_changes, 1))
+    columns = head_dim + slots + th.arange(width)  # (n_changes, width)
+    fast = mlp.forward_frozen_with_input_change(head, tail, change, columns)
+    assert fast.shape == (members, changes_per_member * batch, 1)
+    (fast_grad,) = th.autograd.grad(fast.sum(), change)
+    inputs = th.cat([head, tail], dim=-1).repeat_interleave(changes_per_member, dim=0)
+    moved = inputs.scatter_add(-1, columns[:, None, :].expand(-1, batch, -1), change)
+    per_member = moved.reshape(members, changes_per_member * batch, -1)  # change m * R + r: rows r * B + b
+    unread = th.zeros(1, *per_member.shape[1:])
+    plain = mlp(th.cat([per_member, unread]))[:members]
+    (plain_grad,) = th.autograd.grad(plain.sum(), change)
+    th.testing.assert_close(fast, plain, rtol=1e-5, atol=1e-6)
+    th.testing.assert_close(fast_grad, plain_grad, rtol=1e-5, atol=1e-6)
+    assert all(p.grad is None for p in mlp.parameters())
+    with th.no_grad():  # the last member is not read: NaN there changes nothing
+        for layer in list(mlp)[::2]:
+            layer.weight[members:] = float("nan")
+    th.testing.assert_close(mlp.forward_frozen_with_input_change(head, tail, change, columns), fast, rtol=0, atol=0)

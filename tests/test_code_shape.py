@@ -9,7 +9,8 @@ PACKAGE = pathlib.Path(__file__).resolve().parents[1] / "sb3_maddpg"
 MODULES = sorted(PACKAGE.rglob("*.py"))
 MAX_MODULE_LINES = 400
 MAX_LINES = {
-    PACKAGE / "maddpg" / "maddpg.py": 349,
+    # train() as named steps (the target, the critic step, the actor step, ...), each documented, as in td3.py
+    PACKAGE / "maddpg" / "maddpg.py": 385,
 }
 MAX_FUNCTION_LINES = 60
 #: The update and the constructors may be longer, as SB3's own are (61-70 lines).

@@ -15,13 +15,12 @@ import pytest
 from sb3_maddpg import IDDPG, MADDPG, MATD3
 from sb3_maddpg.iddpg.policies import IDDPGPolicy
 from sb3_maddpg.maddpg.policies import MADDPGPolicy
-from sb3_maddpg.matd3.policies import MATD3Policy
 
 pytest.importorskip("sphinx", reason="Sphinx is missing: pip install -e '.[docs]'")
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "docs" / "_ext"))
 import parameters  # docs/_ext is not a package: found through the path above
 
-DOCUMENTED = [MADDPG, IDDPG, MATD3, MADDPGPolicy, IDDPGPolicy, MATD3Policy]
+DOCUMENTED = [MADDPG, IDDPG, MATD3, MADDPGPolicy, IDDPGPolicy]
 
 
 def rendered(cls: type) -> tuple[str, list[str]]:
@@ -45,10 +44,10 @@ def test_every_parameter_has_a_description_and_none_is_private(cls):
 def test_a_subclass_shows_the_base_parameters_with_its_own_defaults():
     signature, lines = rendered(MATD3)
     assert signature.startswith("(policy, env, learning_rate=0.001,"), signature
-    assert signature.endswith("*, target_policy_noise=0.2, target_noise_clip=0.5, policy_delay=2)"), signature
+    assert signature.endswith("target_policy_noise=0.2, target_noise_clip=0.5, policy_delay=2)"), signature
     # MATD3's own description of what it changes wins over MADDPG's.
     assert any(line.startswith(":param policy_delay:") and "MADDPG: 1" in line for line in lines)
-    assert "n_critics=2" in rendered(MATD3Policy)[0]
+    assert "n_critics`` defaults to 2" in " ".join(parameters.described_parameters(MATD3)["policy_kwargs"])
 
 
 def test_class_defaults_are_written_as_source():

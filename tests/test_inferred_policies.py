@@ -11,8 +11,8 @@ from conftest import SPEAKER_LISTENER, SPREAD
 from stable_baselines3.common.logger import configure
 
 from sb3_maddpg import IDDPG, MADDPG
-from sb3_maddpg.common import opponent_models
 from sb3_maddpg.common.evaluation import evaluate_agents
+from sb3_maddpg.maddpg import opponent_models
 
 FAST = dict(learning_starts=50, batch_size=32, buffer_size=2000, seed=0)
 
@@ -71,7 +71,7 @@ def test_each_critic_sees_its_own_models_of_the_others():
     for pair, (i, j) in enumerate(zip([0, 0, 1, 1, 2, 2], [1, 2, 0, 2, 0, 1], strict=True)):
         assert th.all(joint[i, :, i] == 7.0)  # critic i keeps its own agent's action
         assert th.allclose(joint[i, :, j], modelled[pair])
-    q = policy.critic_target(policy.critic.context(features, None), joint)
+    q = policy.critic_target.forward_per_critic_actions(policy.critic.context(features, None), joint)
     assert q.shape == (1, 3, 4)
 
 

@@ -1,5 +1,8 @@
 """MATD3: MADDPG with MATD3's defaults (twin critics, target policy smoothing, delayed actor updates)."""
 
+import json
+import zipfile
+
 import gymnasium as gym
 import optuna
 import pytest
@@ -9,7 +12,7 @@ from conftest import SPEAKER_LISTENER, SPREAD
 
 from sb3_maddpg import MADDPG, MATD3
 from sb3_maddpg.common.evaluation import RandomPolicy, evaluate_agents
-from sb3_maddpg.matd3 import MATD3Policy
+from sb3_maddpg.maddpg import MADDPGPolicy
 from sb3_maddpg.zoo import registration, samplers
 
 FAST = dict(learning_starts=50, batch_size=32, buffer_size=2000, seed=0)
@@ -18,7 +21,7 @@ MATD3_DEFAULTS = dict(target_policy_noise=0.2, target_noise_clip=0.5, policy_del
 
 def test_defaults_are_the_papers_remedies():
     model = MATD3("MlpPolicy", SPREAD, **FAST)
-    assert isinstance(model.policy, MATD3Policy) and model.policy.n_critics == 2
+    assert isinstance(model.policy, MADDPGPolicy) and model.policy.n_critics == 2
     assert {name: getattr(model, name) for name in MATD3_DEFAULTS} == MATD3_DEFAULTS
     assert model.policy.critic.qf[0].weight.shape[0] == 2 * 3  # two critics for each of the 3 agents
 
@@ -39,9 +42,29 @@ def test_save_and_load_keep_the_class_and_the_defaults(tmp_path):
     model = MATD3("MlpPolicy", SPREAD, **FAST).learn(100)
     model.save(tmp_path / "matd3.zip")
     loaded = MATD3.load(tmp_path / "matd3.zip", env=gym.make(SPREAD))
-    assert isinstance(loaded.policy, MATD3Policy) and loaded.policy.n_critics == 2
+    assert isinstance(loaded.policy, MADDPGPolicy) and loaded.policy.n_critics == 2
     assert {name: getattr(loaded, name) for name in MATD3_DEFAULTS} == MATD3_DEFAULTS
     loaded.learn(60)
+
+
+def test_files_saved_with_the_former_matd3_policy_class_load(tmp_path):
+    """Earlier versions saved MATD3's policy as MATD3Policy (whose default n_critics=2 was not in policy_kwargs)."""
+    model = MATD3("MlpPolicy", SPREAD, **FAST).learn(100)
+    model.save(tmp_path / "new.zip")
+    with zipfile.ZipFile(tmp_path / "new.zip") as new, zipfile.ZipFile(tmp_path / "old.zip", "w") as old:
+        for name in new.namelist():
+            content = new.read(name)
+            if name == "sb3_maddpg_plain.json":
+                plain = json.loads(content)
+                plain["plain"]["policy_class"]["class"] = "sb3_maddpg.matd3.policies:MATD3Policy"
+                kwargs = plain["plain"]["policy_kwargs"]
+                kwargs["items"] = [item for item in kwargs["items"] if item[0] != "n_critics"]
+                content = json.dumps(plain).encode()
+            old.writestr(name, content)
+    loaded = MATD3.load(tmp_path / "old.zip", env=gym.make(SPREAD))
+    assert type(loaded.policy) is MADDPGPolicy and loaded.policy.n_critics == 2
+    for name, value in model.policy.state_dict().items():
+        assert th.equal(loaded.policy.state_dict()[name], value), name
 
 
 def test_zoo_knows_matd3():

@@ -1,11 +1,9 @@
 """Sphinx extension: the parameters of a class as its user calls it, each with its description.
 
-A subclass that changes a few defaults (``IDDPG``, ``MATD3``, their policies) documents only what
-it changes, as SB3's ``DDPG`` does beside ``TD3``; its ``__init__`` passes the rest on with
-``*args, **kwargs`` or is inherited. For its page this extension
+A subclass that changes a few defaults (``IDDPG``, ``MATD3``, IDDPG's policy) describes only what it
+changes, as SB3's ``DDPG`` does beside ``TD3``; its ``__init__`` is inherited, or written out with its
+own defaults. For its page this extension
 
-- writes the signature with the base class's parameters in place of ``*args`` and ``**kwargs``,
-  keeping the subclass's own defaults;
 - leaves out private parameters (``_init_setup_model``, which only ``load`` passes);
 - describes every parameter, taking the description from the nearest class of the MRO whose
   docstring has one, so each description is written once, where the parameter is defined.
@@ -25,22 +23,12 @@ PARAM_FIELD = re.compile(r"^:param (?:[^:]*\s)?(\w+):")
 
 
 def public_parameters(cls: type) -> list[inspect.Parameter]:
-    """The parameters of ``cls(...)``: ``*args``/``**kwargs`` replaced by the base's, no private ones."""
-    own = [p for p in inspect.signature(cls.__init__).parameters.values() if p.name != "self"]
-    passes_on = any(p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD) for p in own)
-    named = {p.name: p for p in own if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)}
-    base = next((b for b in cls.__mro__[1:] if "__init__" in vars(b) and b.__module__.startswith(PACKAGE)), None)
-    if passes_on and base is not None:
-        inherited = public_parameters(base)
-        # The subclass's own parameters in the base's places; keyword-only ones go last, as Python has them.
-        merged = [named.pop(p.name) if p.name in named else p for p in inherited] + list(named.values())
-        parameters = sorted(merged, key=lambda p: p.kind == p.KEYWORD_ONLY)
-    else:
-        parameters = own
+    """The parameters of ``cls(...)``, less the private ones."""
+    signature = inspect.signature(cls.__init__).parameters.values()
     return [
         p.replace(annotation=inspect.Parameter.empty, default=readable_default(p.default))
-        for p in parameters
-        if not p.name.startswith("_")
+        for p in signature
+        if p.name != "self" and not p.name.startswith("_")
     ]
 
 

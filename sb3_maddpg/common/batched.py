@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 
 import torch as th
 from torch import nn
@@ -81,6 +81,86 @@ class BatchedMLP(nn.Sequential):
         super().__init__(*layers)
         self.n_members = n_members
 
+    def forward_frozen(self, x: th.Tensor) -> th.Tensor:
+        """``self(x)`` with the weights detached: differentiable in ``x`` only, no weight records a gradient."""
+        return _frozen(self, x)
+
+    def forward_split(self, head: th.Tensor, tail: th.Tensor) -> th.Tensor:
+        """``self(th.cat([head, tail], dim=-1))`` without building that concatenation.
+
+        A centralised critic's ``head`` (every agent's observations) is the same for all N critics:
+        concatenating it with each critic's actions would copy it N times.
+
+        :param head: ``(n_members, batch, d)``, the first ``d`` input columns
+        :param tail: ``(n_members, batch, in_features - d)``, the others
+        :return: ``(n_members, batch, out_features)``
+        """
+        first = self[0]
+        return self._after_first(_split_first_layer(head, tail, first.weight, first.bias))
+
+    def forward_frozen_with_input_change(
+        self, head: th.Tensor, tail: th.Tensor, change: th.Tensor, change_columns: th.Tensor
+    ) -> th.Tensor:
+        """The first ``M`` members at ``[head, tail]`` with ``change`` added to a few input columns,
+        differentiable in ``change`` only: no weight records a gradient.
+
+        The pre-activation at ``[head, tail]`` is computed without gradient; the change enters as
+        ``change @ W[columns]``. The backward pass then reads only those columns' rows of the first
+        layer instead of the whole input, and skips every weight gradient. Each member may take ``R``
+        changes of its one base input (``R`` results per member).
+
+        :param head: ``(M, batch, d)``, the first input columns of the first ``M`` members
+        :param tail: ``(M, batch, in_features - d)``, the other input columns
+        :param change: ``(M * R, batch, C)``, change ``r`` of member ``m`` at ``m * R + r``
+        :param change_columns: ``(M * R, C)``, the input columns each change is added to
+        :return: ``(M, R * batch, out_features)``
+        """
+        members = head.shape[0]
+        first = self[0]
+        weight, bias = first.weight.detach()[:members], first.bias.detach()[:members]
+        with th.no_grad():
+            hidden = _split_first_layer(head, tail, weight, bias)
+        per_member = change.shape[0] // members
+        member_of_change = th.arange(members, device=change.device).repeat_interleave(per_member)
+        moved = th.bmm(change, weight[member_of_change[:, None], change_columns])  # (M * R, batch, H)
+        if per_member == 1:
+            hidden = hidden + moved
+        else:  # each member's one base row set, moved by each of its R changes
+            hidden = (hidden.unsqueeze(1) + moved.view(members, per_member, *moved.shape[1:])).flatten(1, 2)
+        return self._after_first(hidden, frozen_members=members)
+
+    def _after_first(self, hidden: th.Tensor, frozen_members: int | None = None) -> th.Tensor:
+        """The layers after the first, on the first layer's pre-activation.
+
+        :param frozen_members: use the first ``frozen_members`` members' weights without recording their
+            gradients (``hidden`` holds only their rows); ``None``: every member, as ``forward``
+        """
+        layers: list[Callable[[th.Tensor], th.Tensor]] = list(self)[1:]
+        for module in layers:
+            if isinstance(module, BatchedLinear) and frozen_members is not None:
+                weight, bias = module.weight.detach()[:frozen_members], module.bias.detach()[:frozen_members]
+                hidden = th.baddbmm(bias, hidden, weight)
+            else:
+                hidden = module(hidden)
+        return hidden
+
+
+def _frozen(layers: nn.Sequential, x: th.Tensor) -> th.Tensor:
+    """``layers(x)``, each :class:`BatchedLinear` with its weights detached."""
+    for module in layers:
+        if isinstance(module, BatchedLinear):
+            x = th.baddbmm(module.bias.detach(), x, module.weight.detach())
+        else:
+            x = module(x)
+    return x
+
+
+def _split_first_layer(head: th.Tensor, tail: th.Tensor, weight: th.Tensor, bias: th.Tensor) -> th.Tensor:
+    """A first layer on ``[head, tail]`` from its two blocks of rows."""
+    head_dim = head.shape[-1]
+    hidden = th.baddbmm(bias, head, weight[:, :head_dim])
+    return hidden.baddbmm_(tail, weight[:, head_dim:])  # in place: no copy of the (members, batch, H) sum
+
 
 class BranchedCritic(nn.Module):
     """A critic with separate state and action branches, concatenated before the head.
@@ -115,6 +195,11 @@ class BranchedCritic(nn.Module):
     def forward(self, x: th.Tensor) -> th.Tensor:
         obs, act = x[..., : self.obs_features], x[..., self.obs_features :]
         return self.head(th.cat([self.obs_branch(obs), self.act_branch(act)], dim=-1))
+
+    def forward_frozen(self, x: th.Tensor) -> th.Tensor:
+        """``self(x)`` with the weights detached: differentiable in ``x`` only, no weight records a gradient."""
+        obs, act = x[..., : self.obs_features], x[..., self.obs_features :]
+        return _frozen(self.head, th.cat([_frozen(self.obs_branch, obs), _frozen(self.act_branch, act)], dim=-1))
 
 
 def clip_grad_norm_per_member(parameters: Iterable[nn.Parameter], max_norm: float) -> th.Tensor:

@@ -7,7 +7,8 @@ every agent's network (see :mod:`~sb3_maddpg.common.batched`), so a forward pass
 - :class:`BatchedActor`: the actors ``mu_i(o_i)``, member ``i`` for agent ``i``;
 - :class:`CentralisedCritic`: MADDPG's critics ``Q_i(x, a_1, ..., a_N)``, member ``k * N + i`` for
   critic ``k`` of agent ``i`` (``n_critics > 1``: twin critics, as TD3 and MATD3);
-- :class:`LocalCritic`: IDDPG's critics ``Q_i(o_i, a_i)``.
+- :class:`LocalCritic`: IDDPG's critics ``Q_i(o_i, a_i)``, a sibling of the centralised one (both
+  are :class:`BaseCritic`, which holds the Q-networks and the actor update's pass).
 
 With ``share_parameters`` one member serves every agent, told apart by a one-hot agent id appended
 to its inputs. Shapes: ``B`` rows, ``N`` agents, ``F`` features per agent, ``A`` the largest action size.
@@ -15,13 +16,12 @@ to its inputs. Shapes: ``B`` rows, ``N`` agents, ``F`` features per agent, ``A``
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
 import torch as th
 from torch import nn
 
-from sb3_maddpg.common.batched import BatchedLinear, BatchedMLP, BranchedCritic
+from sb3_maddpg.common.batched import BatchedMLP, BranchedCritic
 
 
 def with_agent_ids(inputs: th.Tensor, agent_ids: th.Tensor) -> th.Tensor:
@@ -101,7 +101,140 @@ class BatchedActor(nn.Module):
         return None
 
 
-class CentralisedCritic(nn.Module):
+class BaseCritic(nn.Module):
+    """``n_critics`` Q-networks per value row over ``[context, actions]``, batched (SB3's ``ContinuousCritic``).
+
+    The base of :class:`CentralisedCritic` and :class:`LocalCritic`, which define what each critic
+    sees (:meth:`context`, :meth:`joint_actions`, :meth:`own_joint_actions`). Member ``k * R + r`` is
+    critic ``k`` of value row ``r`` (``R``: :attr:`n_value_rows`, the agents or a team's one row).
+    The parameters not listed are :class:`CentralisedCritic`'s.
+
+    :param context_dim: the size of each critic's context (agent ids included)
+    :param action_dim: the size of each critic's action input
+    :param own_slots: ``(N, 1)``, where agent ``i``'s action starts in the action input of the critic
+        its actor follows
+    :param n_value_rows: the rows of Q-values: N, or a team critic's 1
+    """
+
+    def __init__(
+        self,
+        n_agents: int,
+        act_dim: int,
+        context_dim: int,
+        action_dim: int,
+        own_slots: th.Tensor,
+        net_arch: list[int],
+        n_critics: int,
+        activation_fn: type[nn.Module],
+        share_parameters: bool,
+        branch_size: int | None,
+        n_value_rows: int,
+    ) -> None:
+        super().__init__()
+        self.n_agents, self.act_dim, self.n_critics = n_agents, act_dim, n_critics
+        self.share_parameters, self.n_value_rows = share_parameters, n_value_rows
+        members = n_critics * (1 if share_parameters else n_value_rows)
+        if branch_size is None:
+            self.qf: nn.Module = BatchedMLP(members, context_dim + action_dim, net_arch, 1, activation_fn)
+        else:
+            self.qf = BranchedCritic(members, context_dim, action_dim, branch_size, net_arch, activation_fn)
+        #: A plain MLP per value row: its first layer takes the context and the actions apart (see
+        #: :meth:`~sb3_maddpg.common.batched.BatchedMLP.forward_split`), and the actor update's pass
+        #: re-evaluates only the own action's slot.
+        self.split_first_layer = branch_size is None and not share_parameters
+        # The first-layer input columns of agent i's action in critic k's member, at k * N + i.
+        own_columns = (context_dim + own_slots + th.arange(act_dim)).repeat(n_critics, 1)
+        self.register_buffer("own_action_columns", own_columns, persistent=False)
+        self.register_buffer("agent_ids", th.eye(n_agents), persistent=False)
+        load_layers_saved_unnested(self, "qf")
+
+    def joint_actions(self, actions: th.Tensor) -> th.Tensor:
+        """The action input of each value row's critics, ``(R, B, action_dim)``, from the joint action ``(B, N, A)``."""
+        raise NotImplementedError
+
+    def own_joint_actions(self, actions: th.Tensor, own_actions: th.Tensor) -> th.Tensor:
+        """``(N, B, action_dim)``: agent ``i``'s critic's action input, ``own_actions[i]`` in agent ``i``'s slot."""
+        raise NotImplementedError
+
+    def forward(self, context: th.Tensor, actions: th.Tensor, own_actions: th.Tensor | None = None) -> th.Tensor:
+        """Every critic's Q-value at the joint action, or, for the actor update, at each agent's own action.
+
+        :param context: ``(R, B, context_dim)`` from :meth:`context`
+        :param actions: ``(B, N, A)``, the joint action every critic sees
+        :param own_actions: ``(N, B, A)``, the actor update's ``a_i = mu_i(o_i)``: when given, agent ``i``'s
+            critic sees it in agent ``i``'s slot instead, the result is differentiable in ``own_actions``
+            only, and no critic weight records a gradient
+        :return: ``(n_critics, R, B)``; with ``own_actions`` ``(n_critics, N, B)`` (for a team critic, row
+            ``i`` is the team critic at agent ``i``'s own action)
+        """
+        if own_actions is None:
+            return self._q_values(context, self.joint_actions(actions))
+        return self._q_values_at_own_actions(context, actions, own_actions, self.n_critics)
+
+    def q1_forward(self, context: th.Tensor, actions: th.Tensor, own_actions: th.Tensor) -> th.Tensor:
+        """Each agent's first critic at its own action ``own_actions[i]``: the actor update's Q-values.
+
+        As SB3's ``ContinuousCritic.q1_forward`` (TD3's actor loss reads only the first critic), the
+        other critics are not evaluated where the first layer is split. Arguments as :meth:`forward`
+        with ``own_actions``.
+
+        :return: ``(N, B)``
+        """
+        return self._q_values_at_own_actions(context, actions, own_actions, 1)[0]
+
+    def value_rows(self, per_agent: th.Tensor) -> th.Tensor:
+        """Each agent's rewards or dones ``(N, B)`` as the rows of the Q-values (here: themselves)."""
+        return per_agent
+
+    def _q_values(self, context: th.Tensor, critic_actions: th.Tensor, frozen: bool = False) -> th.Tensor:
+        """``(n_critics, R, B)`` from each value row's context and action input (``(R, B, ...)`` each).
+
+        :param frozen: evaluate the networks with their weights detached (no weight records a gradient)
+        """
+        n_rows = (self.n_critics, self.n_value_rows, -1)
+        if self.split_first_layer:
+            return self.qf.forward_split(self._per_critic(context), self._per_critic(critic_actions)).view(n_rows)
+        inputs = th.cat([context, critic_actions], dim=-1)
+        if self.share_parameters:  # each shared critic reads every agent's rows (with its id in the context)
+            inputs = inputs.flatten(0, 1).unsqueeze(0).expand(self.n_critics, -1, -1)
+        else:
+            inputs = self._per_critic(inputs)
+        return (self.qf.forward_frozen(inputs) if frozen else self.qf(inputs)).view(n_rows)
+
+    def _q_values_at_own_actions(
+        self, context: th.Tensor, actions: th.Tensor, own_actions: th.Tensor, n_critics: int
+    ) -> th.Tensor:
+        """The actor update's Q-values, ``(n_critics, N, B)``: every critic (the plain MLP: the first
+        ``n_critics``) at each agent's own action, with frozen weights.
+
+        With a plain MLP per value row, the pre-activation at the buffer's joint action needs no
+        gradient; the own slot's change, ``(mu_i(o_i) - a_i) W_i,own``, carries it (see
+        :meth:`~sb3_maddpg.common.batched.BatchedMLP.forward_frozen_with_input_change`): the part of
+        the update that grows with N. A team critic's one row per critic takes each agent's change.
+        """
+        if not self.split_first_layer:
+            return self._q_values(context, self.own_joint_actions(actions, own_actions), frozen=True)
+        own_change = self._per_critic(own_actions - actions.transpose(0, 1), n_critics)
+        q = self.qf.forward_frozen_with_input_change(
+            self._per_critic(context, n_critics),
+            self._per_critic(self.joint_actions(actions), n_critics),
+            own_change,
+            self.own_action_columns[: n_critics * self.n_agents],
+        )
+        return q.view(n_critics, self.n_agents, -1)
+
+    def _per_critic(self, rows: th.Tensor, n_critics: int | None = None) -> th.Tensor:
+        """``(R, ...)`` inputs of the value rows' critics to ``(n_critics * R, ...)``, one copy per critic.
+
+        :param n_critics: the copies; ``None``: every critic
+        """
+        n_critics = self.n_critics if n_critics is None else n_critics
+        if n_critics == 1:
+            return rows
+        return rows.unsqueeze(0).expand(n_critics, *rows.shape).reshape(-1, *rows.shape[1:])
+
+
+class CentralisedCritic(BaseCritic):
     """Every agent's centralised critic ``Q_i(x, a_1, ..., a_N)`` (MADDPG), batched.
 
     ``x`` is every agent's features (the paper) or the env's global state; member ``k * N + i`` is
@@ -118,16 +251,12 @@ class CentralisedCritic(nn.Module):
     :param share_parameters: one network per critic index for all agents, fed a one-hot agent id
     :param branch_size: separate state and action branches of this width (the rover domain's critic,
         :class:`~sb3_maddpg.common.batched.BranchedCritic`); ``None``: one MLP
-    :param team: one critic (per critic index) for the whole team, ``Q(x, a_1, ..., a_N)`` of the
-        reward every agent shares, instead of N critics that would all learn that same function;
-        each actor still follows it with only its own action replaced. Its Q-values have one row
-        (:attr:`n_value_rows`) instead of N
-    :param alive_flags: the context also holds each agent's alive flag (agents that finish early;
-        a centralised critic only: a local critic sees its own agent, whose finished rows are masked)
+    :param team: one MLP critic (per critic index, so ``branch_size`` is ``None``; the policy checks
+        it) for the whole team, ``Q(x, a_1, ..., a_N)`` of the reward every agent shares, instead of N
+        critics that would all learn that same function; each actor still follows it with only its
+        own action replaced. Its Q-values have one row (:attr:`n_value_rows`) instead of N
+    :param alive_flags: the context also holds each agent's alive flag (agents that finish early)
     """
-
-    #: Whether each critic sees every agent (else only its own).
-    centralised = True
 
     def __init__(
         self,
@@ -143,46 +272,23 @@ class CentralisedCritic(nn.Module):
         team: bool = False,
         alive_flags: bool = False,
     ) -> None:
-        super().__init__()
-        if team and (branch_size is not None or not self.centralised):
-            raise ValueError(
-                "team=True is one centralised MLP critic for the team: it takes neither branch_size nor "
-                f"{type(self).__name__}'s local inputs."
-            )
-        self.n_agents, self.act_dim, self.n_critics, self.team = n_agents, act_dim, n_critics, team
-        self.share_parameters, self.state_dim = share_parameters and not team, state_dim
-        #: The rows of Q-values and of their targets: one per agent, or the team's one.
-        self.n_value_rows = 1 if team else n_agents
-        id_dim = n_agents if self.share_parameters else 0
-        self.alive_flags = alive_flags and self.centralised
-        flag_dim = n_agents if self.alive_flags else 0
-        context_dim, action_dim = self.input_dims(feature_dim) + flag_dim + id_dim, self.action_dim()
-        members = n_critics * (1 if self.share_parameters else self.n_value_rows)
-        if branch_size is None:
-            self.qf: nn.Module = BatchedMLP(members, context_dim + action_dim, net_arch, 1, activation_fn)
-        else:
-            self.qf = BranchedCritic(members, context_dim, action_dim, branch_size, net_arch, activation_fn)
-        #: A plain MLP per agent: its first layer can take the context and the actions apart (see forward).
-        self.split_first_layer = branch_size is None and not self.share_parameters
-        # Where agent i's action enters the first layer of critic k's member: k * N + i, or k for a team critic.
-        own_rows = (context_dim + self.own_slots() + th.arange(act_dim)).repeat(n_critics, 1)
-        own_members = th.arange(n_critics).repeat_interleave(n_agents) if team else th.arange(members)
-        self.register_buffer("own_action_rows", own_rows, persistent=False)
-        self.register_buffer("member_index", own_members[:, None], persistent=False)
-        self.register_buffer("agent_ids", th.eye(n_agents), persistent=False)
-        load_layers_saved_unnested(self, "qf")
-
-    # -- the layout of the inputs (LocalCritic overrides these) --------------------------------
-    def input_dims(self, feature_dim: int) -> int:
-        """The context size: the state, or every agent's features."""
-        return self.state_dim if self.state_dim is not None else self.n_agents * feature_dim
-
-    def action_dim(self) -> int:
-        return self.n_agents * self.act_dim
-
-    def own_slots(self) -> th.Tensor:
-        """``(N, 1)``: where agent ``i``'s action starts in critic ``i``'s action input."""
-        return th.arange(self.n_agents)[:, None] * self.act_dim
+        share_parameters = share_parameters and not team  # the team's critic needs no agent id
+        observed_dim = state_dim if state_dim is not None else n_agents * feature_dim
+        context_dim = observed_dim + (n_agents if alive_flags else 0) + (n_agents if share_parameters else 0)
+        super().__init__(
+            n_agents,
+            act_dim,
+            context_dim,
+            n_agents * act_dim,
+            own_slots=th.arange(n_agents)[:, None] * act_dim,
+            net_arch=net_arch,
+            n_critics=n_critics,
+            activation_fn=activation_fn,
+            share_parameters=share_parameters,
+            branch_size=branch_size,
+            n_value_rows=1 if team else n_agents,
+        )
+        self.state_dim, self.team, self.alive_flags = state_dim, team, alive_flags
 
     def context(self, features: th.Tensor, states: th.Tensor | None, alive: th.Tensor | None = None) -> th.Tensor:
         """What each critic sees besides the actions.
@@ -202,53 +308,24 @@ class CentralisedCritic(nn.Module):
         context = context.unsqueeze(0).expand(self.n_value_rows, -1, -1)
         return with_agent_ids(context, self.agent_ids) if self.share_parameters else context
 
-    def joint_actions(self, actions: th.Tensor, own_actions: th.Tensor | None) -> th.Tensor:
-        """The action part of each critic's input, ``(N, B, N * A)`` (a team critic's: ``(1, B, N * A)``).
+    def joint_actions(self, actions: th.Tensor) -> th.Tensor:
+        """``(R, B, N * A)``: the joint action ``(B, N, A)``, the same for every critic."""
+        return actions.flatten(1).unsqueeze(0).expand(self.n_value_rows, -1, -1)
 
-        :param actions: ``(B, N, A)``, or ``(N, B, N, A)``: a joint action per critic
-        :param own_actions: ``(N, B, A)``: agent ``i``'s slot of critic ``i`` takes ``own_actions[i]``
-        """
-        if actions.dim() == 4:
-            return actions.flatten(2)
-        if own_actions is None:
-            return actions.flatten(1).unsqueeze(0).expand(self.n_value_rows, -1, -1)
+    def own_joint_actions(self, actions: th.Tensor, own_actions: th.Tensor) -> th.Tensor:
+        """``(N, B, N * A)``: the joint action with agent ``i``'s slot of critic ``i`` taking ``own_actions[i]``."""
         own_slot = th.eye(self.n_agents, dtype=th.bool, device=actions.device).view(self.n_agents, 1, -1, 1)
         return th.where(own_slot, own_actions.transpose(0, 1).unsqueeze(0), actions.unsqueeze(0)).flatten(2)
 
-    # -- Q-values -------------------------------------------------------------------------------
-    def forward(self, context: th.Tensor, actions: th.Tensor, own_actions: th.Tensor | None = None) -> th.Tensor:
-        """Every critic's Q-value.
+    def forward_per_critic_actions(self, context: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """Every critic's Q-value at a joint action of its own (inferred policies: each critic's target
+        reads its agent's models of the others).
 
         :param context: ``(N, B, context_dim)`` from :meth:`context`
-        :param actions: the joint action ``(B, N, A)`` every critic sees, or ``(N, B, N, A)`` a joint
-            action per critic (inferred policies: each critic's own models of the other agents)
-        :param own_actions: ``(N, B, A)``, the actor update's ``a_i = mu_i(o_i)``: when given, critic
-            ``i`` sees it in agent ``i``'s slot instead, the result is differentiable in
-            ``own_actions`` only, and no critic weight receives a gradient
-        :return: ``(n_critics, N, B)``; a team critic's ``(n_critics, 1, B)`` without ``own_actions``
-            (with them, row ``i`` is the team critic at agent ``i``'s own action)
+        :param actions: ``(N, B, N, A)``, critic ``i``'s joint action at ``actions[i]``
+        :return: ``(n_critics, N, B)``
         """
-        if own_actions is None:
-            return self._q_values(context, self.joint_actions(actions, None))
-        if self.split_first_layer and actions.dim() == 3:
-            return self._q_values_own_slot(context, actions, own_actions, self.n_critics)
-        self.requires_grad_(False)
-        try:
-            return self._q_values(context, self.joint_actions(actions, own_actions))
-        finally:
-            self.requires_grad_(True)
-
-    def q1_forward(self, context: th.Tensor, actions: th.Tensor, own_actions: th.Tensor) -> th.Tensor:
-        """Each agent's first critic at its own action ``own_actions[i]``: the actor update's Q-values.
-
-        As SB3's ``ContinuousCritic.q1_forward`` (TD3's actor loss reads only the first critic), the
-        other critics are not evaluated. Arguments as :meth:`forward` with ``own_actions``.
-
-        :return: ``(N, B)``
-        """
-        if self.split_first_layer and actions.dim() == 3:
-            return self._q_values_own_slot(context, actions, own_actions, 1)[0]
-        return self(context, actions, own_actions=own_actions)[0]
+        return self._q_values(context, actions.flatten(2))
 
     def value_rows(self, per_agent: th.Tensor) -> th.Tensor:
         """Each agent's rewards or dones ``(N, B)`` as the rows of the Q-values: themselves, or for a
@@ -268,106 +345,53 @@ class CentralisedCritic(nn.Module):
             )
         return per_agent[:1]
 
-    def _q_values(self, context: th.Tensor, critic_actions: th.Tensor) -> th.Tensor:
-        n_rows = (self.n_critics, self.n_value_rows, -1)
-        if self.split_first_layer:
-            first = self.qf[0]
-            hidden = _first_layer(self._per_critic(context), self._per_critic(critic_actions), first.weight, first.bias)
-            return _rest_of_mlp(self.qf, hidden).view(n_rows)
-        inputs = th.cat([context, critic_actions], dim=-1)
-        if self.share_parameters:  # each shared critic reads every agent's rows (with its id in the context)
-            return self.qf(inputs.flatten(0, 1).unsqueeze(0).expand(self.n_critics, -1, -1)).view(n_rows)
-        return self.qf(self._per_critic(inputs)).view(n_rows)
 
-    def _q_values_own_slot(
-        self, context: th.Tensor, actions: th.Tensor, own_actions: th.Tensor, n_critics: int
-    ) -> th.Tensor:
-        """The actor update's Q-values of each agent's first ``n_critics`` critics, with the first layer
-        split at the own slot.
-
-        The pre-activation at the buffer's joint action needs no gradient; the own slot's change,
-        ``(mu_i(o_i) - a_i) W_i,own``, carries it. The backward pass then reads only the own slot's
-        rows of the first layer instead of the whole centralised input, and skips every critic
-        weight gradient: the part of the update that grows with N. A team critic's pre-activation at
-        the buffer's action is one row per critic, which each agent's own change is added to.
-        """
-        members = n_critics * self.n_value_rows  # critic k of agent i is member k * N + i: the first ones
-        first = self.qf[0]
-        weight, bias = first.weight.detach()[:members], first.bias.detach()[:members]
-        with th.no_grad():
-            critic_actions = self._per_critic(self.joint_actions(actions, None), n_critics)
-            hidden = _first_layer(self._per_critic(context, n_critics), critic_actions, weight, bias)
-        rows = n_critics * self.n_agents
-        own_weight = weight[self.member_index[:rows], self.own_action_rows[:rows]]  # (n_critics * N, A, H)
-        own_change = self._per_critic(own_actions - actions.transpose(0, 1), n_critics)
-        change = th.bmm(own_change, own_weight)
-        if self.team:  # each critic's one row, moved by each agent's own change: (n_critics, N * B, H)
-            hidden = (hidden.unsqueeze(1) + change.view(n_critics, self.n_agents, *change.shape[1:])).flatten(1, 2)
-        else:
-            hidden = hidden + change
-        return _rest_of_mlp(self.qf, hidden, detach=True, members=members).view(n_critics, self.n_agents, -1)
-
-    def _per_critic(self, rows: th.Tensor, n_critics: int | None = None) -> th.Tensor:
-        """``(N, ...)`` inputs of the N agents' critics to ``(n_critics * N, ...)``, one copy per critic.
-
-        :param n_critics: the copies; ``None``: every critic
-        """
-        n_critics = self.n_critics if n_critics is None else n_critics
-        if n_critics == 1:
-            return rows
-        return rows.unsqueeze(0).expand(n_critics, *rows.shape).reshape(-1, *rows.shape[1:])
-
-
-class LocalCritic(CentralisedCritic):
+class LocalCritic(BaseCritic):
     """Every agent's local critic ``Q_i(o_i, a_i)`` (IDDPG: no information about the other agents).
 
-    The parameters are :class:`CentralisedCritic`'s (``state_dim`` is never given: the state is global).
+    Member ``k * N + i`` is critic ``k`` of agent ``i``. The parameters are :class:`CentralisedCritic`'s
+    but for ``state_dim`` (the state is global), ``team`` and ``alive_flags`` (a finished agent's rows
+    are left out of its critic's loss).
     """
 
-    centralised = False
+    def __init__(
+        self,
+        n_agents: int,
+        feature_dim: int,
+        act_dim: int,
+        net_arch: list[int],
+        n_critics: int = 1,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        share_parameters: bool = False,
+        branch_size: int | None = None,
+    ) -> None:
+        super().__init__(
+            n_agents,
+            act_dim,
+            feature_dim + (n_agents if share_parameters else 0),
+            act_dim,
+            own_slots=th.zeros(n_agents, 1, dtype=th.long),
+            net_arch=net_arch,
+            n_critics=n_critics,
+            activation_fn=activation_fn,
+            share_parameters=share_parameters,
+            branch_size=branch_size,
+            n_value_rows=n_agents,
+        )
 
-    def input_dims(self, feature_dim: int) -> int:
-        return feature_dim
-
-    def action_dim(self) -> int:
-        return self.act_dim
-
-    def own_slots(self) -> th.Tensor:
-        return th.zeros(self.n_agents, 1, dtype=th.long)
-
-    def context(self, features: th.Tensor, states: th.Tensor | None, alive: th.Tensor | None = None) -> th.Tensor:
+    def context(
+        self, features: th.Tensor, states: th.Tensor | None = None, alive: th.Tensor | None = None
+    ) -> th.Tensor:
         """:param features: ``(B, N, F)``
+        :param states: ignored: the state is global
         :param alive: ignored: each critic sees its own agent, whose finished rows are left out of its loss
         :return: ``(N, B, F)``: agent ``i``'s own features (with its id when shared)"""
         context = features.transpose(0, 1)
         return with_agent_ids(context, self.agent_ids) if self.share_parameters else context
 
-    def joint_actions(self, actions: th.Tensor, own_actions: th.Tensor | None) -> th.Tensor:
-        """``(N, B, A)``: agent ``i``'s own action (``own_actions[i]`` when given)."""
-        return actions.transpose(0, 1) if own_actions is None else own_actions
+    def joint_actions(self, actions: th.Tensor) -> th.Tensor:
+        return actions.transpose(0, 1)  # (N, B, A): agent i's own action
 
-
-def _first_layer(context: th.Tensor, critic_actions: th.Tensor, weight: th.Tensor, bias: th.Tensor) -> th.Tensor:
-    """A critic's first layer on ``[context, actions]`` without building that concatenation.
-
-    A centralised critic's context is every agent's observation, the same rows for all N
-    critics; concatenating it with the actions would copy it N times.
-    """
-    context_dim = context.shape[-1]
-    hidden = th.baddbmm(bias, context, weight[:, :context_dim])
-    return hidden.baddbmm_(critic_actions, weight[:, context_dim:])  # in place: no copy of the (N, B, H) sum
-
-
-def _rest_of_mlp(mlp: BatchedMLP, hidden: th.Tensor, detach: bool = False, members: int | None = None) -> th.Tensor:
-    """The layers after the first, on the first layer's pre-activation; ``(members, B)``.
-
-    :param detach: use the weights without recording their gradients (the actor update's pass)
-    :param members: with ``detach``, only the first ``members`` networks (``hidden`` holds their rows)
-    """
-    layers: list[Callable[[th.Tensor], th.Tensor]] = list(mlp)[1:]
-    for module in layers:
-        if isinstance(module, BatchedLinear) and detach:
-            hidden = th.baddbmm(module.bias.detach()[:members], hidden, module.weight.detach()[:members])
-        else:
-            hidden = module(hidden)
-    return hidden.squeeze(-1)
+    def own_joint_actions(self, actions: th.Tensor, own_actions: th.Tensor) -> th.Tensor:
+        """``(N, B, A)``: ``own_actions`` (a local critic sees only its agent's action)."""
+        return own_actions

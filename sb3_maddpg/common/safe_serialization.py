@@ -92,6 +92,11 @@ def _register_defaults() -> None:
         for value in vars(module).values():
             if isinstance(value, type) and issubclass(value, (th.nn.Module, th.optim.Optimizer)):
                 register_safe_class(value)
+    # Classes that files saved by earlier versions name and that are gone: MATD3's policy is MADDPG's
+    # (MATD3 sets n_critics=2 in policy_kwargs, as SB3's DDPG sets its n_critics).
+    from sb3_maddpg.maddpg.policies import MADDPGPolicy
+
+    _SAFE_CLASSES["sb3_maddpg.matd3.policies:MATD3Policy"] = MADDPGPolicy
     try:  # rl-zoo3's "lin_<x>" learning rates
         from rl_zoo3.utils import SimpleLinearSchedule
     except ImportError:  # pragma: no cover - rl-zoo3 is an optional extra

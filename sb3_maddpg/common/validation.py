@@ -27,6 +27,8 @@ from sb3_maddpg.common.schedules import make_schedule
 NOISE_TYPES = ("normal", "ornstein-uhlenbeck")
 #: The algorithms' options that are booleans (``"no"`` would be truthy).
 BOOLEAN_OPTIONS = ("sub_policy_per_team", "infer_policies")
+#: The options the algorithm owns and passes on to its policy, which builds networks for them.
+ALGORITHM_OWNED_POLICY_OPTIONS = ("n_sub_policies", "infer_policies")
 #: The remaining-progress values at which a schedule is evaluated when it is given.
 SCHEDULE_PROBES = tuple(np.linspace(1.0, 0.0, 21).tolist())
 
@@ -277,7 +279,8 @@ def check_algorithm_arguments(arguments: Mapping[str, Any]) -> None:
 
 
 def check_algorithm_options(arguments: Mapping[str, Any]) -> None:
-    """Check the options MADDPG adds to SB3's: the estimator, the noise type, ensembles and TD3's options.
+    """Check the options MADDPG adds to SB3's: the estimator, the noise type, ensembles, inferred policies
+    (which ``policy_kwargs`` may repeat, as a saved model's do, but not contradict) and TD3's options.
 
     :raises ValueError: naming the bad option, its value, and what would work
     """
@@ -292,6 +295,14 @@ def check_algorithm_options(arguments: Mapping[str, Any]) -> None:
     check_count("policy_delay", a["policy_delay"], 1, "a positive integer (1: no delay)")
     for name in BOOLEAN_OPTIONS:
         check_boolean(name, a[name])
+    for name in ALGORITHM_OWNED_POLICY_OPTIONS:
+        if name in (a["policy_kwargs"] or {}) and a["policy_kwargs"][name] != a[name]:
+            algorithm = type(a["self"]).__name__ if "self" in a else "MADDPG"
+            raise InvalidSetting(
+                f"policy_kwargs[{name!r}]={a['policy_kwargs'][name]!r} differs from the algorithm's {name}="
+                f"{a[name]!r}: set it on the algorithm, e.g. {algorithm}(..., {name}=...).",
+                f"policy_kwargs[{name!r}]",
+            )
     if a["target_policy_noise"] < 0 or a["target_noise_clip"] < 0:
         raise ValueError(
             f"target_policy_noise and target_noise_clip must be >= 0, got {a['target_policy_noise']!r} and "
@@ -319,7 +330,7 @@ def constructor_settings(algorithm: type, values: Mapping[str, Any]) -> dict[str
     """
     import inspect
 
-    for cls in algorithm.__mro__:  # MATD3's __init__ passes **kwargs on: the first that names them all
+    for cls in algorithm.__mro__:  # the first __init__ that names them all (not a subclass's that passes them on)
         parameters = inspect.signature(cls.__init__).parameters
         if "buffer_size" in parameters:
             break

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, NamedTuple, TypeVar
 
 import numpy as np
 import torch as th
@@ -15,6 +15,7 @@ from torch import nn
 
 from sb3_maddpg.common import validation
 from sb3_maddpg.common.batched import clip_grad_norm_per_member
+from sb3_maddpg.common.buffers import MultiAgentReplayBufferSamples
 from sb3_maddpg.common.ensembles import sub_policy_mean
 from sb3_maddpg.common.finished_agents import (
     alive_after,
@@ -30,6 +31,19 @@ from sb3_maddpg.maddpg.logging import LossRecording
 from sb3_maddpg.maddpg.policies import MADDPGPolicy
 
 SelfMADDPG = TypeVar("SelfMADDPG", bound="MADDPG")
+
+
+class UpdateBatch(NamedTuple):
+    """A sampled batch as the update's steps read it: ``features`` ``(B, N, F)`` (the actors' inputs), the
+    critics' ``context``, which the critic and actor steps share, the buffer's joint ``actions`` ``(B, N, A)``
+    in the critics' encoding, and ``(B, N)`` ``alive`` flags (agents that finish early) and ``sub_policies``
+    (ensembles), each ``None`` when unused."""
+
+    features: th.Tensor
+    context: th.Tensor
+    actions: th.Tensor
+    alive: th.Tensor | None
+    sub_policies: th.Tensor | None
 
 
 class MADDPG(LossRecording, MultiAgentOffPolicyAlgorithm):
@@ -187,14 +201,9 @@ class MADDPG(LossRecording, MultiAgentOffPolicyAlgorithm):
 
     def _algorithm_policy_kwargs(self) -> dict[str, Any]:
         """The options the algorithm owns but the policy builds networks for (only when on, so the
-        policy_kwargs of a default model stay as they were)."""
+        policy_kwargs of a default model stay as they were); ``policy_kwargs`` may not contradict them
+        (:func:`~sb3_maddpg.common.validation.check_algorithm_options`)."""
         owned = {"n_sub_policies": (self.n_sub_policies, 1), "infer_policies": (self.infer_policies, False)}
-        for name, (value, _) in owned.items():
-            if name in self.policy_kwargs and self.policy_kwargs[name] != value:
-                raise ValueError(
-                    f"policy_kwargs[{name!r}]={self.policy_kwargs[name]!r} differs from the algorithm's "
-                    f"{name}={value!r}: set it on the algorithm, e.g. {type(self).__name__}(..., {name}=...)."
-                )
         return {name: value for name, (value, default) in owned.items() if value != default}
 
     def _create_aliases(self) -> None:
@@ -206,103 +215,136 @@ class MADDPG(LossRecording, MultiAgentOffPolicyAlgorithm):
             pairs.append((self.policy.inferred, self.policy.inferred_target))
         self._online_params = [p for online, _ in pairs for p in online.parameters()]
         self._target_params = [p for _, target in pairs for p in target.parameters()]
-        # Per optimised network, listed once rather than per gradient step: the parameters its optimizer
-        # steps, and its own (batched) parameters, whose gradients are clipped per member.
-        self._gradient_params = {
-            network: (
-                [p for group in network.optimizer.param_groups for p in group["params"]],
-                list(network.parameters()),
-            )
-            for network in self.policy.online_networks
-        }
+        # Per optimised network, listed once rather than per gradient step: its own (batched) parameters,
+        # whose gradients are clipped per member (an encoder its optimizer also steps has no member axis).
+        self._clipped_params = {network: list(network.parameters()) for network in self.policy.online_networks}
 
     # -- the update -----------------------------------------------------------------------------
     def train(self, gradient_steps: int, batch_size: int = 256) -> None:
-        policy = self.policy
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self._optimizers())
         # How discrete actions are made differentiable (ignored for continuous actions).
         gumbel = dict(temperature=self.temperature, estimator=self.gumbel_estimator, **self.gumbel_estimator_kwargs)
-        policy.set_training_mode(True)
-        self._update_learning_rate(self._optimizers())
         critic_losses, actor_losses, inference_losses, inference_errors = [], [], [], []
         for _ in range(gradient_steps):
             self._n_updates += 1
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env, team=False)
-            features, next_features = policy.features(data.observations), policy.features(data.next_observations)
-            alive = data.agent_alive  # (B, N) once an agent finished early (common/finished_agents), else None
-            context = self.critic.context(features.detach(), data.states, alive)
-            actions = mask_actions(policy.buffer_actions(data.actions), alive)  # (B, N, A)
-            sub_policies = data.sub_policies  # ensembles: (B, N) the sub-policy each agent acted with, else None
-
-            # Inferred policies: agent i fits mu_hat_i^j to agent j's actions, for every pair i != j:
-            # maximise log mu_hat_i^j(a_j | o_j) + lambda * H(mu_hat_i^j)
+            batch = self._update_batch(data)
             if self.infer_policies:
-                inferred = policy.inferred(features.detach())
-                log_prob, entropy = policy.inferred.log_prob_and_entropy(inferred, actions)
-                pair_weights = None if alive is None else alive.T[policy.inferred.pair_others]  # j's real actions
-                inference_loss = -masked_mean(log_prob + self.inference_entropy_weight * entropy, pair_weights)
-                self._gradient_step(policy.inferred, inference_loss)
-
-            # Critics: y_i = r_i + gamma * (1 - d_i) * Q'_i(x', mu'_1(o'_1), ..., mu'_N(o'_N));
-            # with inferred policies critic i sees its models mu_hat'_i^j(o'_j) in place of mu'_j, j != i;
-            # with n_critics > 1, Q'_i is the minimum over agent i's target critics (clipped double-Q)
-            with th.no_grad():
-                next_outputs = self.actor_target(next_features, sub_policies)
-                next_actions = policy.differentiable_actions(next_outputs, **gumbel)
-                if self.target_policy_noise > 0 and policy.gaussian_exploration:  # TD3's target policy smoothing
-                    noise = th.randn_like(next_actions) * self.target_policy_noise
-                    noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
-                    next_actions = policy.mask_actions(
-                        (next_actions + noise).clamp(-1.0, 1.0), policy.act_mask[:, None]
-                    )
-                next_alive = None if alive is None else alive_after(alive, data.agent_dones)
-                next_actions = mask_actions(next_actions.transpose(0, 1), next_alive)
-                if self.infer_policies:
-                    next_actions = policy.inferred_target.joint_actions(next_features, next_actions, **gumbel)
-                next_context = self.critic_target.context(next_features, data.next_states, next_alive)
-                next_q = self.critic_target(next_context, next_actions).min(dim=0).values
-                # a team critic (team_critic=True) has one row, the team's: the reward every agent shares
-                rewards, dones = (self.critic.value_rows(rows.T) for rows in (data.agent_rewards, data.agent_dones))
-                target_q = rewards + (1.0 - dones) * self.gamma * next_q
-            q = self.critic(context, actions)  # (n_critics, N, B), a team critic's (n_critics, 1, B)
-            weights = None if alive is None else value_row_weights(alive, self.critic.n_value_rows)
-            critic_loss = masked_mean((q - target_q).pow(2), weights)  # one per critic and agent (or team)
-            self._gradient_step(self.critic, critic_loss)
-            critic_losses.append(critic_loss.detach())
-            if self._n_updates % self.policy_delay != 0:
+                inference_loss, inferred = self._inference_step(batch)
+            target_q = self._target_q_values(data, gumbel)
+            critic_losses.append(self._critic_step(batch, target_q))
+            if self._n_updates % self.policy_delay != 0:  # TD3's delayed policy updates
                 continue
-
-            # Actors: maximise Q_i(x, a_1, ..., mu_i(o_i), ..., a_N), the others' actions from the buffer, with an
-            # L2 penalty on mu_i's pre-activation output; ensembles: each sub-policy on the rows it acted in,
-            # averaged over the agent's K sub-policies
-            outputs = self.actor(features, sub_policies)
-            own_actions = policy.differentiable_actions(outputs, **gumbel)
-            actor_q = self.critic.q1_forward(context, actions, own_actions)  # no critic weight gradients
-            actor_rows = -actor_q + self.actor_reg * policy.output_l2(outputs)  # (N, B); finished rows weigh 0
-            actor_rows = actor_rows if alive is None else actor_rows * as_mean_weights(alive.T)
-            actor_loss = sub_policy_mean(actor_rows, sub_policies, self.n_sub_policies)
-            self._gradient_step(self.actor, actor_loss)
-
-            # Polyak: theta' <- tau * theta + (1 - tau) * theta', for critics, actors (and inferred policies) at once
-            with th.no_grad():
-                th._foreach_lerp_(self._target_params, self._online_params, self.tau)
-            actor_losses.append(actor_loss.detach())
+            actor_loss, outputs = self._actor_step(batch, gumbel)
+            self._update_targets()
+            actor_losses.append(actor_loss)
             if self.infer_policies:
-                inference_losses.append(inference_loss.detach())
-                inference_errors.append(policy.inferred.error(inferred.detach(), outputs.detach()))
+                inference_losses.append(inference_loss)
+                inference_errors.append(self.policy.inferred.error(inferred, outputs))
         # Per agent: the mean over the updates and over the agent's critics.
         critic_loss_means = th.stack(critic_losses).mean(dim=(0, 1)).expand(self.agent_spec.n_agents)
         self._record_losses(critic_loss_means, th.stack(actor_losses).mean(0) if actor_losses else None)
         if self.infer_policies and inference_errors:
             self._record_inference(th.stack(inference_losses).mean(0), th.stack(inference_errors).mean(0))
 
+    def _update_batch(self, data: MultiAgentReplayBufferSamples) -> UpdateBatch:
+        """What the critic, actor and inference steps read of a sampled batch."""
+        features = self.policy.features(data.observations)
+        alive = data.agent_alive  # (B, N) once an agent finished early (common/finished_agents), else None
+        return UpdateBatch(
+            features=features,
+            context=self.critic.context(features.detach(), data.states, alive),
+            actions=mask_actions(self.policy.buffer_actions(data.actions), alive),
+            alive=alive,
+            sub_policies=data.sub_policies,
+        )
+
+    def _inference_step(self, batch: UpdateBatch) -> tuple[th.Tensor, th.Tensor]:
+        """Inferred policies: agent i fits mu_hat_i^j to agent j's actions, for every pair i != j, maximising
+        log mu_hat_i^j(a_j | o_j) + lambda * H(mu_hat_i^j).
+
+        :return: each pair's loss and the inferred policies' outputs, detached
+        """
+        inferred_policies = self.policy.inferred
+        inference_loss, inferred = inferred_policies.fit_loss(
+            batch.features.detach(), batch.actions, batch.alive, self.inference_entropy_weight
+        )
+        self._gradient_step(inferred_policies, inference_loss)
+        return inference_loss.detach(), inferred.detach()
+
+    @th.no_grad()
+    def _target_q_values(self, data: MultiAgentReplayBufferSamples, gumbel: dict[str, Any]) -> th.Tensor:
+        """The critics' target y_i = r_i + gamma * (1 - d_i) * Q'_i(x', mu'_1(o'_1), ..., mu'_N(o'_N)).
+
+        With n_critics > 1, Q'_i is the minimum over agent i's target critics (clipped double-Q); with
+        inferred policies, critic i sees its models mu_hat'_i^j(o'_j) in place of mu'_j, j != i; a team
+        critic has one row, the team's.
+
+        :return: ``(N, B)``, a team critic's ``(1, B)``
+        """
+        policy = self.policy
+        next_features = policy.features(data.next_observations)
+        next_actions = policy.differentiable_actions(self.actor_target(next_features, data.sub_policies), **gumbel)
+        if self.target_policy_noise > 0 and policy.gaussian_exploration:
+            next_actions = self._smoothed(next_actions)
+        next_alive = None if data.agent_alive is None else alive_after(data.agent_alive, data.agent_dones)
+        next_actions = mask_actions(next_actions.transpose(0, 1), next_alive)
+        next_context = self.critic_target.context(next_features, data.next_states, next_alive)
+        if self.infer_policies:
+            per_critic_actions = policy.inferred_target.joint_actions(next_features, next_actions, **gumbel)
+            next_q = self.critic_target.forward_per_critic_actions(next_context, per_critic_actions)
+        else:
+            next_q = self.critic_target(next_context, next_actions)
+        rewards, dones = (self.critic.value_rows(rows.T) for rows in (data.agent_rewards, data.agent_dones))
+        return rewards + (1.0 - dones) * self.gamma * next_q.min(dim=0).values
+
+    def _smoothed(self, target_actions: th.Tensor) -> th.Tensor:
+        """TD3's target policy smoothing of ``tanh`` target actions ``(N, B, A)``: clipped Gaussian noise."""
+        noise = th.randn_like(target_actions) * self.target_policy_noise
+        noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
+        return self.policy.mask_actions((target_actions + noise).clamp(-1.0, 1.0), self.policy.act_mask[:, None])
+
+    def _critic_step(self, batch: UpdateBatch, target_q: th.Tensor) -> th.Tensor:
+        """One step of every critic towards ``target_q``; finished agents' rows weigh 0.
+
+        :return: the loss of each critic and value row, detached
+        """
+        q = self.critic(batch.context, batch.actions)  # (n_critics, N, B), a team critic's (n_critics, 1, B)
+        weights = None if batch.alive is None else value_row_weights(batch.alive, self.critic.n_value_rows)
+        critic_loss = masked_mean((q - target_q).pow(2), weights)
+        self._gradient_step(self.critic, critic_loss)
+        return critic_loss.detach()
+
+    def _actor_step(self, batch: UpdateBatch, gumbel: dict[str, Any]) -> tuple[th.Tensor, th.Tensor]:
+        """One step of every actor: maximise Q_i(x, a_1, ..., mu_i(o_i), ..., a_N), the others' actions from
+        the buffer, with an L2 penalty on mu_i's pre-activation output.
+
+        Ensembles: each sub-policy on the rows it acted in, averaged over the agent's K sub-policies.
+
+        :return: each agent's loss and the actors' outputs, detached
+        """
+        outputs = self.actor(batch.features, batch.sub_policies)
+        own_actions = self.policy.differentiable_actions(outputs, **gumbel)
+        actor_q = self.critic.q1_forward(batch.context, batch.actions, own_actions)  # no critic weight gradients
+        actor_rows = -actor_q + self.actor_reg * self.policy.output_l2(outputs)  # (N, B); finished rows weigh 0
+        actor_rows = actor_rows if batch.alive is None else actor_rows * as_mean_weights(batch.alive.T)
+        actor_loss = sub_policy_mean(actor_rows, batch.sub_policies, self.n_sub_policies)
+        self._gradient_step(self.actor, actor_loss)
+        return actor_loss.detach(), outputs.detach()
+
+    @th.no_grad()
+    def _update_targets(self) -> None:
+        """Polyak: theta' <- theta' + tau * (theta - theta'), for critics, actors (and inferred policies)."""
+        for target, online in zip(self._target_params, self._online_params, strict=True):
+            target.lerp_(online, self.tau)
+
     def _gradient_step(self, module: nn.Module, losses: th.Tensor) -> None:
         """One optimizer step on the sum of the members' losses, each member's gradient norm clipped alone."""
-        stepped, own = self._gradient_params[module]
-        for param in stepped:  # Optimizer.zero_grad(set_to_none=True), less its per-call hooks and profiling
-            param.grad = None
+        module.optimizer.zero_grad(set_to_none=True)
         losses.sum().backward()
         if self.max_grad_norm is not None:
-            clip_grad_norm_per_member(own, self.max_grad_norm)
+            clip_grad_norm_per_member(self._clipped_params[module], self.max_grad_norm)
         module.optimizer.step()
 
     def _optimizers(self) -> list[th.optim.Optimizer]:
@@ -319,7 +361,7 @@ class MADDPG(LossRecording, MultiAgentOffPolicyAlgorithm):
     # -- saving ---------------------------------------------------------------------------------
     def _excluded_save_params(self) -> list[str]:
         networks = ["actor", "critic", "actor_target", "critic_target"]
-        lists = ["_online_params", "_target_params", "_gradient_params"]  # made again by _create_aliases
+        lists = ["_online_params", "_target_params", "_clipped_params"]  # made again by _create_aliases
         return [*super()._excluded_save_params(), *networks, *lists, "temperature_schedule"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:

@@ -13,9 +13,9 @@ from torch import nn
 
 from sb3_maddpg.common.ensembles import EnsembleActor
 from sb3_maddpg.common.gumbel import MASKED_LOGIT, sample_categorical, sample_gumbel_softmax
-from sb3_maddpg.common.opponent_models import InferredPolicies
-from sb3_maddpg.common.policies import BatchedActor, CentralisedCritic
+from sb3_maddpg.common.policies import BaseCritic, BatchedActor, CentralisedCritic
 from sb3_maddpg.envs.joint_env import AgentSpec
+from sb3_maddpg.maddpg.opponent_models import InferredPolicies
 
 CRITIC_INPUTS = ("auto", "observations", "state")
 
@@ -38,7 +38,7 @@ class MADDPGPolicy(BasePolicy):
     """Decentralised actors ``mu_i(o_i)`` and critics ``Q_i(x, a_1..a_N)`` for all agents.
 
     The N actors form one :class:`~sb3_maddpg.common.policies.BatchedActor` and the N critics one
-    :class:`~sb3_maddpg.common.policies.CentralisedCritic` (of :attr:`critic_class`), built by
+    :class:`~sb3_maddpg.common.policies.CentralisedCritic`, built by
     :meth:`make_actor` and :meth:`make_critic` as in SB3's ``TD3Policy``; action selection and every
     update are one pass per network group.
     Observations arrive padded as ``(batch, N, max_obs_dim)``; padded action dims are masked
@@ -65,7 +65,7 @@ class MADDPGPolicy(BasePolicy):
         ``n_sub_policies`` sets it); the K x N actors are one batched network
     :param infer_policies: also build each agent's approximations of the other agents'
         policies (the algorithm's ``infer_policies`` sets it), see
-        :mod:`~sb3_maddpg.common.opponent_models`
+        :mod:`~sb3_maddpg.maddpg.opponent_models`
     :param n_critics: critics per agent (TD3's clipped double-Q, as in MATD3): each agent's critic
         target takes the minimum over its ``n_critics`` target critics, and its actor follows the
         first critic; 1 is the paper's single critic
@@ -85,14 +85,9 @@ class MADDPGPolicy(BasePolicy):
     :param optimizer_kwargs: extra optimizer arguments
     """
 
-    #: The critics' class: centralised (MADDPG) or local to each agent (IDDPG's ``LocalCritic``).
-    critic_class: type[CentralisedCritic] = CentralisedCritic
-    #: Whether each critic sees every agent: its :attr:`critic_class`'s, readable on the class.
-    centralised_critic: bool = CentralisedCritic.centralised
-
-    def __init_subclass__(cls, **kwargs: Any) -> None:
-        super().__init_subclass__(**kwargs)
-        cls.centralised_critic = cls.critic_class.centralised
+    #: Whether each critic sees every agent (:meth:`make_critic` builds a centralised critic), else only
+    #: its own (IDDPG's policy).
+    centralised_critic: bool = True
 
     def __init__(
         self,
@@ -164,8 +159,6 @@ class MADDPGPolicy(BasePolicy):
                 f"{dict(zip(spec.names, spec.act_dims, strict=True))}. Use share_parameters=False (one network "
                 "per agent, batched)."
             )
-        if int(self.n_sub_policies) != self.n_sub_policies or self.n_sub_policies < 1:
-            raise ValueError(f"n_sub_policies must be a positive integer, got {self.n_sub_policies!r}.")
         if int(self.n_critics) != self.n_critics or self.n_critics < 1:
             raise ValueError(f"n_critics must be a positive integer (2: clipped double-Q), got {self.n_critics!r}.")
         if self.simplex_actions:
@@ -270,9 +263,9 @@ class MADDPGPolicy(BasePolicy):
             return EnsembleActor(*arguments, n_sub_policies=self.n_sub_policies)
         return BatchedActor(*arguments)
 
-    def make_critic(self, net_arch: list[int]) -> CentralisedCritic:
-        """Every agent's critics, of the policy's :attr:`critic_class`."""
-        return self.critic_class(
+    def make_critic(self, net_arch: list[int]) -> BaseCritic:
+        """Every agent's centralised critics."""
+        return CentralisedCritic(
             self.n_agents,
             self.feature_dim,
             self.act_dim,

@@ -1,6 +1,6 @@
+from sb3_maddpg.maddpg.policies import MADDPGPolicy
 from sb3_maddpg.matd3.matd3 import MATD3
-from sb3_maddpg.matd3.policies import MATD3Policy
 
-MlpPolicy = MATD3Policy
+MlpPolicy = MADDPGPolicy
 
-__all__ = ["MATD3", "MATD3Policy", "MlpPolicy"]
+__all__ = ["MATD3", "MlpPolicy"]

@@ -37,7 +37,6 @@ from sb3_maddpg.iddpg.policies import IDDPGPolicy
 from sb3_maddpg.maddpg import MADDPG
 from sb3_maddpg.maddpg.policies import MADDPGPolicy
 from sb3_maddpg.matd3 import MATD3
-from sb3_maddpg.matd3.policies import MATD3Policy
 from sb3_maddpg.zoo import samplers
 
 #: ``--algo`` name -> algorithm class
@@ -63,7 +62,6 @@ def yaml_namespace() -> dict[str, Any]:
         "MADDPGPolicy": MADDPGPolicy,
         "IDDPGPolicy": IDDPGPolicy,
         "MATD3": MATD3,
-        "MATD3Policy": MATD3Policy,
         "MultiAgentReplayBuffer": MultiAgentReplayBuffer,
         "LatentEncoder": LatentEncoder,
     }

@@ -1,6 +1,6 @@
 # rl-zoo3 hyperparameters of MATD3 (sb3_maddpg.MATD3), found by `sb3-maddpg train --algo matd3`.
 #
-# MATD3 (Ackermann et al., 2019) is MADDPG with twin critics (MATD3Policy: n_critics=2), target
+# MATD3 (Ackermann et al., 2019) is MADDPG with twin critics (n_critics=2 in policy_kwargs), target
 # policy smoothing (target_policy_noise 0.2, target_noise_clip 0.5; tanh actions only) and delayed
 # actor and target updates (policy_delay 2): its class defaults, so they are not repeated below.
 # Every entry mirrors maddpg.yml's, so the two algorithms compare at the same settings and budget;

@@ -22,6 +22,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from sb3_maddpg.common.batched import BatchedMLP
+from sb3_maddpg.common.finished_agents import masked_mean
 from sb3_maddpg.common.gumbel import MASKED_LOGIT, sample_gumbel_softmax
 from sb3_maddpg.common.policies import load_layers_saved_unnested
 
@@ -79,6 +80,23 @@ class InferredPolicies(nn.Module):
         :param actions: ``(B, N, A)`` the buffer's actions in the critic's encoding
         """
         return log_prob_and_entropy(outputs, actions.transpose(0, 1)[self.pair_others], self.pair_mask, self.discrete)
+
+    def fit_loss(
+        self, features: th.Tensor, actions: th.Tensor, alive: th.Tensor | None, entropy_weight: float
+    ) -> tuple[th.Tensor, th.Tensor]:
+        """The fit's loss, each pair's ``-E[log mu_hat_i^j(a_j | o_j) + lambda H(mu_hat_i^j)]`` over the
+        rows where agent ``j`` acted, and the members' outputs it was computed from.
+
+        :param features: ``(B, N, F)``
+        :param actions: ``(B, N, A)``, the buffer's actions in the critics' encoding
+        :param alive: ``(B, N)`` (agents that finish early: a finished agent's rows are not its actions), or ``None``
+        :param entropy_weight: ``lambda``
+        :return: ``(N * (N - 1),)`` and ``(N * (N - 1), B, output_dim)``
+        """
+        outputs = self(features)
+        log_prob, entropy = self.log_prob_and_entropy(outputs, actions)
+        pair_weights = None if alive is None else alive.T[self.pair_others]
+        return -masked_mean(log_prob + entropy_weight * entropy, pair_weights), outputs
 
     def joint_actions(
         self, features: th.Tensor, actions: th.Tensor, temperature: float, estimator: str, **options: float
