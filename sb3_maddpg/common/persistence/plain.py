@@ -62,15 +62,17 @@ def class_name(cls: type) -> str:
     return f"{cls.__module__}:{cls.__qualname__}"
 
 
-def register_safe_class(cls: type, restore_state: bool = False) -> type:
+def register_safe_class(cls: type, restore_state: bool = False, name: str | None = None) -> type:
     """Allow a class to be named by a saved file (a custom policy, buffer or activation class).
 
     :param cls: the class
     :param restore_state: also allow instances of it to be rebuilt from their attributes
         (``__dict__``), without calling ``__init__``; for small value objects such as schedules
+    :param name: the ``module:qualname`` that files name it by, where that is not its own (a class that
+        files of earlier versions name, and that is now ``cls``)
     :return: the class (so this works as a decorator)
     """
-    _SAFE_CLASSES[class_name(cls)] = cls
+    _SAFE_CLASSES[name or class_name(cls)] = cls
     if restore_state:
         _STATE_CLASSES.add(cls)
     return cls
