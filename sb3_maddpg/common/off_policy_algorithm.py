@@ -4,13 +4,12 @@
 as SB3's TD3 subclasses ``OffPolicyAlgorithm``. It adds what a joint env asks of the loop, and
 nothing of the update:
 
-- the agents' spec, read from the env (:class:`~sb3_maddpg.envs.AgentSpec`), and a replay buffer made once it has one;
+- the agents' spec, read from the env (:class:`~sb3_maddpg.envs.AgentSpec`); the replay buffer, made once with it;
 - each agent's return and the task metrics in the rollout logs;
 - a NaN or inf guard where transitions reach the replay buffer, which is given each step's per-agent arrays;
-- the rollout's action selection without ``predict``'s per-step checks;
-- policy ensembles: the sub-policy each agent acts with, drawn at every episode start;
-- atomic ``save`` with plain-data forms of SB3's pickled entries, and a ``load`` that runs no code
-  from the file unless asked to and checks the model against the env (:mod:`~sb3_maddpg.common.persistence`).
+- the rollout's action selection without ``predict``'s per-step checks; with policy ensembles, the
+  sub-policy each agent acts with, drawn at every episode start;
+- ``save`` and ``load`` through :mod:`~sb3_maddpg.common.persistence` (atomic, plain data, no code run from a file).
 """
 
 from __future__ import annotations
