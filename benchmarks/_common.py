@@ -2,7 +2,7 @@
 
 - :func:`write_text_atomically`: a file is either absent or complete (a killed benchmark never
   leaves a half-written result that would count as finished);
-- :func:`dashed`: rl-zoo3's folder and file name of an env id;
+- :func:`dashed`: rl-zoo3's folder and file name of an env id; :func:`figure_name`: a task's figure;
 - :data:`DIRECTIONS` and :func:`better`: which way each task metric is better.
 """
 
@@ -68,6 +68,13 @@ def better(metric: str) -> str:
 def dashed(env_id: str) -> str:
     """rl-zoo3's name for an env id in folder and file names (``sb3_maddpg/X-v0`` -> ``sb3_maddpg-X-v0``)."""
     return env_id.replace("/", "-")
+
+
+def figure_name(env_id: str, kind: str) -> str:
+    """The file name of ``benchmark_stats.py``'s figure of a task: ``kind`` ``profiles`` (performance profiles)
+    or ``curves`` (sample-efficiency curves), e.g. ``sb3_maddpg-SimpleSpread-v0_curves.png``; the results
+    pages find them by it."""
+    return f"{dashed(env_id)}_{kind}.png"
 
 
 def write_text_atomically(path: pathlib.Path, text: str) -> None:

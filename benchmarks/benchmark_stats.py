@@ -35,7 +35,8 @@ algorithm and statistic: ``env_id, metric, better, algorithm, statistic, value, 
 ``crossplay_scores.csv`` (the Figure 5 scores per seed: ``env_id, team, seed, role, algorithm, value``),
 ``crossplay_summary.csv`` (``env_id, team, role, measure, algorithm, statistic, value, low, high,
 runs``; ``measure``: ``normalised_score`` or ``return_advantage_over_<algo>``),
-``<env>_profiles.png`` and ``<env>_curves.png``. Bootstrap resamples draw from NumPy's global
+``<env>_profiles.png`` and ``<env>_curves.png`` (``_common.figure_name``: ``sb3_maddpg-SimpleSpread-v0_curves.png``;
+the results pages show them). Bootstrap resamples draw from NumPy's global
 generator, seeded with ``--seed`` before each interval, so the same table gives the same file.
 """
 
@@ -49,7 +50,7 @@ import textwrap
 import matplotlib
 import numpy as np
 import pandas as pd
-from _common import better, dashed, write_text_atomically
+from _common import better, figure_name, write_text_atomically
 from rliable import library as rly
 from rliable import metrics, plot_utils
 
@@ -382,7 +383,7 @@ def main(argv: list[str] | None = None) -> None:
     curves = read_table(curves_path, ("algorithm", "env_id", "seed", "source", "steps", "metric", "value"))
     for env_id in sorted(table.env_id.unique()):
         for kind, plot, data in (("profiles", plot_profiles, table), ("curves", plot_curves, curves)):
-            path = out / f"{dashed(env_id)}_{kind}.png"
+            path = out / figure_name(env_id, kind)
             if plot(data, env_id, path, args.reps, args.seed):
                 print(path)
 

@@ -10,7 +10,7 @@ system time). Then it evaluates each final model (``logs/.../<env>.zip``, not a 
 checkpoint) on held-out episodes (reset seeds 10,000 on, which no training run or tuning run
 saw; under the entry's ``VecNormalize``, with the run's final statistics, read from its
 ``vecnormalize.json``) and prints one row per seed and the mean: steps, updates, wall and CPU seconds, and the
-touch rate (the listener's disc touching the target's at the last step: docs/results/
+touch rate (the listener's disc touching the target's at the last step: docs/results/notes/
 speaker_listener.rst).
 
     python benchmarks/time_to_headline.py --seeds 0 1 2 3 --parallel 1 --threads 2

@@ -362,8 +362,8 @@ def test_the_crossplay_statistics_of_a_small_table_by_hand(tmp_path):
     assert (tmp_path / "stats" / "crossplay_scores.csv").exists()
 
 
-PAGE = """Other tasks
-===========
+PAGE = """Cooperative navigation
+======================
 
 Prose that the script leaves alone.
 
@@ -372,19 +372,71 @@ Prose that the script leaves alone.
 
 More prose.
 """
+#: A competitive task without self-play rows in the synthetic summary but with cross-play ones.
+KEEP_AWAY = """Keep-away
+=========
+
+.. begin benchmark table keep_away
+.. end benchmark table keep_away
+
+.. begin benchmark crossplay keep_away
+.. end benchmark crossplay keep_away
+"""
+README = """# sb3-maddpg
+
+<!-- begin benchmark table readme -->
+<!-- end benchmark table readme -->
+
+## Layout
+"""
+
+
+def partial_benchmark(tmp_path: pathlib.Path) -> tuple[pathlib.Path, list[str]]:
+    """A root whose pages have markers, and a partial benchmark's files: the synthetic table (cooperative
+    navigation only) with its runs' columns, its summary, the synthetic cross-play's summary (keep-away) and a
+    sample-efficiency figure; the root and ``results_pages.py``'s arguments."""
+    data = tmp_path / "data"
+    data.mkdir()
+    table = synthetic_table()
+    trained = table.algorithm != "random"
+    table = table.assign(
+        steps=trained * 1000,
+        updates=trained * 250,
+        wall_s=trained * (10.0 + table.seed),
+        cpu_s=trained * (20.0 + table.seed),
+        matmul_gflops=40.0 + table.seed,
+        episodes=100,
+    )
+    table.to_csv(data / "benchmark.csv", index=False)
+    benchmark_stats.summarise(table, reps=200, seed=0).to_csv(data / "summary.csv", index=False)
+    crossplay = benchmark_stats.summarise_crossplay(synthetic_crossplay(), reps=200, seed=0)
+    crossplay.to_csv(data / "crossplay_summary.csv", index=False)
+    (data / "sb3_maddpg-SimpleSpread-v0_curves.png").write_bytes(b"\x89PNG")
+    root = tmp_path / "root"
+    pages = {
+        "docs/results/spread.rst": PAGE,
+        "docs/results/keep_away.rst": KEEP_AWAY,
+        "docs/results/speaker_listener.rst": PAGE.replace("table spread", "table speaker_listener"),
+        "README.md": README,
+    }
+    for page, text in pages.items():
+        (root / page).parent.mkdir(parents=True, exist_ok=True)
+        (root / page).write_text(text)
+    return root, [str(data / "summary.csv"), "--root", str(root)]
+
+
+def rest_warnings(text: str) -> list[str]:
+    docutils_core = pytest.importorskip("docutils.core")
+    parsed = docutils_core.publish_doctree(text, settings_overrides={"report_level": 2, "halt_level": 5})
+    return [node.astext() for node in parsed.findall() if node.tagname == "system_message" and node["level"] >= 2]
 
 
 def test_the_pages_tables_are_what_the_script_writes(tmp_path, capsys):
-    summary_path = tmp_path / "summary.csv"
-    benchmark_stats.summarise(synthetic_table(), reps=200, seed=0).to_csv(summary_path, index=False)
-    page = tmp_path / "docs" / "results" / "mpe.rst"
-    page.parent.mkdir(parents=True)
-    page.write_text(PAGE)
-    arguments = [str(summary_path), "--root", str(tmp_path)]
+    root, arguments = partial_benchmark(tmp_path)
     assert results_pages.main([*arguments, "--check"]) == 1
-    assert "docs/results/mpe.rst: its benchmark table differs" in capsys.readouterr().err
+    assert "docs/results/spread.rst: its benchmark blocks differ" in capsys.readouterr().err
     assert results_pages.main(arguments) == 0 and results_pages.main([*arguments, "--check"]) == 0
-    text = page.read_text()
+    text = (root / "docs/results/spread.rst").read_text()
     assert text.startswith(PAGE.split(".. begin")[0]) and text.endswith(
         ".. end benchmark table spread\n\nMore prose.\n"
     )
@@ -398,21 +450,77 @@ def test_the_pages_tables_are_what_the_script_writes(tmp_path, capsys):
         results_pages.PAPER,
     ]
     assert "     - 2.500 [" in text and "     - 1.767 / 1.858" in text and "over 4 seeds" in text
-    docutils_core = pytest.importorskip("docutils.core")
-    parsed = docutils_core.publish_doctree(text, settings_overrides={"report_level": 2, "halt_level": 5})
-    warnings = [node.astext() for node in parsed.findall() if node.tagname == "system_message" and node["level"] >= 2]
-    assert not warnings, "the table is not valid reST"
-    page.write_text(text.replace("2.500 [", "2.6 ["))  # a figure edited by hand
-    assert results_pages.main([*arguments, "--check"]) == 1
-    assert "docs/results/mpe.rst" in capsys.readouterr().err
+    # Where the data came from: 13 runs, matmul 40 to 43 GFLOP/s, the trained runs' medians of 10-13 and 20-23 s.
+    assert (
+        "Where the data came from: 13 runs in ``benchmark.csv`` (MADDPG 4, IDDPG 4, MATD3 4, random 1), each "
+        "evaluated on 100 held-out episodes, on machines whose float32 matmul (one thread) ran at 40.0 to 43.0 "
+        "GFLOP/s; a trained run: 1,000 env steps, 250 updates, 12 s of wall time and 22 s of CPU time (medians)."
+    ) in text
+    # The curves are beside the summary, the profiles not: one figure, linked from the page's folder.
+    assert ".. figure:: ../../../data/sb3_maddpg-SimpleSpread-v0_curves.png" in text and "_profiles" not in text
+    assert not rest_warnings(text), "the table is not valid reST"
+    # A task without rows keeps its markers and says so, with the command that runs it.
+    waiting = (root / "docs/results/speaker_listener.rst").read_text()
+    assert ".. begin benchmark table speaker_listener" in waiting and "list-table" not in waiting
+    assert "The benchmark has not run on this task yet" in waiting
+    assert "``python benchmarks/benchmark.py --envs sb3_maddpg/SimpleSpeakerListener-v0 --jobs 2" in waiting
+    # Keep-away: no self-play rows, but the cross-play's Figure 5 scores per role.
+    keep_away = (root / "docs/results/keep_away.rst").read_text()
+    assert "The benchmark has not run on this task yet" in keep_away and "over 2 seeds" in keep_away
+    crossplay = keep_away.split(".. begin benchmark crossplay keep_away")[1]
+    roles = [line.removeprefix("   * - ") for line in crossplay.splitlines() if line.startswith("   * - ")]
+    assert roles == ["role", "the adversary (``adversary``)", "the good agent (``other``)"]
+    # The adversaries' scores (2/3 and 0.5 by hand): their IQM over two seeds is their mean; every MADDPG run
+    # beats every IDDPG run; no MATD3 in the cross-play.
+    adversary = crossplay.split("the adversary (``adversary``)")[1].split("   * - ")[0].split("     - ")[1:]
+    assert adversary[0].startswith(f"{(2 / 3 + 0.5) / 2:.3f} [") and adversary[2].strip() == "--"
+    assert adversary[3].startswith("1.00 [") and not rest_warnings(keep_away)
+    # README.md: a row per task, with data or without.
+    readme = (root / "README.md").read_text()
+    assert readme.endswith("<!-- end benchmark table readme -->\n\n## Layout\n")
+    lines = [line for line in readme.splitlines() if line.startswith("| ")]
+    assert len(lines) == 1 + len(results_pages.TABLES)
+    navigation = next(line for line in lines if "SimpleSpread" in line)
+    assert "| landmark_distance_mean (lower is better) | 2.500 [" in navigation and "| 1.767 / 1.858 |" in navigation
+    communication = next(line for line in lines if "SimpleSpeakerListener" in line)
+    assert "| not run yet | not run yet | 84.0 % / 32.0 % |" in communication
+    # A figure edited by hand, in a page, in README.md or in the cross-play, fails the check and names the file.
+    for page, old, new in (
+        ("docs/results/spread.rst", "2.500 [", "2.6 ["),
+        ("README.md", "2.500 [", "2.6 ["),
+        ("docs/results/keep_away.rst", "1.00 [", "0.99 ["),
+    ):
+        path = root / page
+        original = path.read_text()
+        path.write_text(original.replace(old, new, 1))
+        assert results_pages.main([*arguments, "--check"]) == 1
+        assert f"{page}: its benchmark blocks differ" in capsys.readouterr().err
+        path.write_text(original)
+    assert results_pages.main([*arguments, "--check"]) == 0
+
+
+def test_without_a_summary_every_task_waits_for_the_benchmark(tmp_path, capsys):
+    root, _ = partial_benchmark(tmp_path)
+    arguments = ["--root", str(root)]
+    assert results_pages.main(arguments) == 0 and "no summary at" in capsys.readouterr().out
+    assert "The benchmark has not run on this task yet" in (root / "docs/results/spread.rst").read_text()
+    assert "The benchmark has not run the cross-play" in (root / "docs/results/keep_away.rst").read_text()
+    assert "| not run yet | not run yet | 1.767 / 1.858 |" in (root / "README.md").read_text()
+    assert results_pages.main([*arguments, "--check"]) == 0
+    with pytest.raises(SystemExit, match="No summary at"):  # a summary named on the command line must exist
+        results_pages.main([str(tmp_path / "missing.csv"), *arguments])
 
 
 def test_the_docs_tables_are_what_the_script_writes_from_the_docs_summary():
-    """Once the benchmark's summary is in the docs, every page's table must be the script's (none drifts)."""
-    with_markers = [t.page for t in results_pages.TABLES if results_pages.markers(t.name).search(_text(ROOT / t.page))]
-    if not (ROOT / results_pages.SUMMARY).exists():
-        assert not with_markers, f"{with_markers} have benchmark tables but {results_pages.SUMMARY} is missing"
-        pytest.skip(f"no benchmark data in the docs yet ({results_pages.SUMMARY}; issue 32)")
+    """Every task page has its markers (the competitive ones a cross-play's too) and README.md its table's; the
+    blocks are the script's, from the benchmark's summary in the docs once it is there, and before that the
+    lines saying the benchmark has not run (none drifts)."""
+    for table in results_pages.TABLES:
+        text = _text(ROOT / table.page)
+        assert results_pages.markers(table.name).search(text), f"{table.page} lacks the markers of {table.name}"
+        if table.crossplay:
+            assert results_pages.markers(table.name, "crossplay").search(text), f"{table.page}: cross-play"
+    assert results_pages.README_MARKERS.search(_text(ROOT / "README.md")), "README.md lacks its table's markers"
     assert results_pages.main(["--check"]) == 0, "run python benchmarks/results_pages.py"
 
 

@@ -76,7 +76,7 @@ def test_paper_entry_equals_the_python_preset(algo):
 
 
 def test_speaker_listener_entry_is_the_time_to_headline_run_on_batched_worlds():
-    """``benchmarks/time_to_headline.py``'s run (docs/results/speaker_listener.rst): the relaxed moves, delayed
+    """``benchmarks/time_to_headline.py``'s run (docs/results/notes/speaker_listener.rst): the relaxed moves, delayed
     actors, one team critic (no twin), 2 x 256 critics and 2 x 128 actors, 64 worlds, 13,000 updates, a
     discount of 0.8, normalised observations."""
     entry = read_yaml("maddpg")["sb3_maddpg/SimpleSpeakerListener-v0"]
@@ -165,7 +165,7 @@ def test_preset_paper_reaches_the_model(tmp_path, algo, monkeypatch):
 def test_speaker_listener_entry_and_the_batched_preset_build_batched_runs(tmp_path, monkeypatch, preset):
     """The id's entry (``benchmarks/time_to_headline.py``'s run: 64 batched worlds, a team critic) and the
     ``batched`` preset over it (32 worlds): one update per vector step, the learning rate falling from 1e-3
-    to 1e-4 (docs/results/speaker_listener.rst)."""
+    to 1e-4 (docs/results/notes/speaker_listener.rst)."""
     built = {}
     real_setup = ExperimentManager.setup_experiment
 

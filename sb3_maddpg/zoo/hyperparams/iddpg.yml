@@ -40,7 +40,7 @@ paper:
 # worlds (the MPE ids step them in one batch: docs/envs/mpe.rst), one update per vector step (32
 # env steps an update, against 4 in the entries below), Adam's step falling linearly from 1e-3 to
 # 1e-4, 480,000 steps (15,000 updates). It goes over the id's own entry. On speaker-listener
-# (docs/results/speaker_listener.rst, "Time to the headline"), over the single-env entry that
+# (docs/results/notes/speaker_listener.rst, "Time to the headline"), over the single-env entry that
 # MADDPG had for the id then (2 x 128, a critic per agent: 77 % in about 32 CPU minutes), four
 # seeds trained in 8 minutes each on one core, touching the target at the end of 45.5 % of
 # held-out episodes; MADDPG's entry for the id is now batched itself (64 worlds, a team critic).
