@@ -241,10 +241,12 @@ def trained(tmp_path_factory):
     """One run (every checkpointing option) and its resumption, both with evaluations at 200 and 400 steps."""
     root = tmp_path_factory.mktemp("zoo")
     common = ["--env", ENV, "-f", root / "logs", "-n", 400, "--eval-freq", 200, "--eval-episodes", 2, "--seed", 0]
+    # One env, so that the checkpoints fall on the steps named below (the entry steps 64 batched worlds).
     zoo("train", "--algo", "maddpg", *common, "--save-freq", 200, "--save-replay-buffer", "-tb", root / "tb",
-        "-params", *TINY)  # fmt: skip
+        "-params", *TINY, "n_envs:1")  # fmt: skip
     first = run_folders(root / "logs")[-1]
-    zoo("train", *common, "--save-replay-buffer", "-i", first / f"{DASHED}.zip", "-params", "learning_starts:0")
+    zoo("train", *common, "--save-replay-buffer", "-i", first / f"{DASHED}.zip", "-params", "learning_starts:0",
+        "n_envs:1")  # fmt: skip
     return root, first, run_folders(root / "logs")[-1]
 
 
@@ -264,8 +266,8 @@ def test_train_writes_models_checkpoints_buffer_logs(trained):
 def test_resume_keeps_training_the_same_model(trained):
     _, first, resumed = trained
     before, after = MADDPG.load(first / f"{DASHED}.zip"), MADDPG.load(resumed / f"{DASHED}.zip")
-    # learning_starts:0 trains from the first step: every 4th of the 400 steps is one more update.
-    assert after._n_updates == before._n_updates + 100
+    # learning_starts:0 trains from the first step: one more update every train_freq of the 400 steps.
+    assert after._n_updates == before._n_updates + 400 // read_yaml("maddpg")[ENV]["train_freq"]
     after.load_replay_buffer(resumed / "replay_buffer.pkl")
     assert after.replay_buffer.size() == 800  # the first run's transitions were reloaded
 
@@ -492,7 +494,8 @@ def _manager(tmp_path, env_id, **kwargs):
 def test_zoo_noise_keys_give_noise_shaped_per_agent(tmp_path, noise_type):
     registration.register()
     hyperparams = {"noise_type": noise_type, "noise_std": 0.3, "learning_starts": 20, "buffer_size": 200}
-    hyperparams["batch_size"] = 32
+    # rl-zoo3's own manager reads no "lin_<start>_<end>" rates (sb3-maddpg's does): a constant one here.
+    hyperparams.update(batch_size=32, n_envs=1, learning_rate=1e-3)
     model, saved = _manager(tmp_path, ENV, hyperparams=hyperparams).setup_experiment()
     shape = model.action_space.shape  # (3 agents, 5)
     assert model.action_noise().shape == shape and np.all(model.action_noise._sigma == np.float32(0.3))

@@ -148,8 +148,6 @@ class MADDPG(LossRecording, MultiAgentOffPolicyAlgorithm):
         _init_setup_model: bool = True,
     ) -> None:
         validation.check_algorithm_arguments(locals())
-        if isinstance(learning_rate, str):
-            learning_rate = make_schedule(learning_rate)
         super().__init__(
             policy,
             env,
@@ -189,6 +187,8 @@ class MADDPG(LossRecording, MultiAgentOffPolicyAlgorithm):
 
     # -- set-up -------------------------------------------------------------------------------
     def _setup_model(self) -> None:
+        if isinstance(self.learning_rate, str):  # given to the constructor, or to load() (rl-zoo3's -i)
+            self.learning_rate = make_schedule(self.learning_rate)
         super()._setup_model()
         self._create_aliases()
         validation.check_action_noise(self.action_noise, self.policy.gaussian_exploration, self.action_space)

@@ -49,8 +49,9 @@ batched:
   gradient_steps: 1
   learning_rate: lin_1e-3_1e-4
 
-# MPE scenarios of the paper: more frequent, smaller updates than the paper's, which learn
-# in a shorter budget (the settings of examples/speaker_listener.py).
+# MPE scenarios of the paper. The anchor `mpe` holds the single-env settings (more frequent, smaller
+# updates than the paper's: examples/speaker_listener.py), which the drawing entries use; each MPE entry
+# puts its batched settings over them, with the budget that trains in about 6 minutes on one core.
 sb3_maddpg/SimplePush-v0:
   <<: &mpe
     n_timesteps: !!float 1e6
@@ -67,6 +68,19 @@ sb3_maddpg/SimplePush-v0:
     max_grad_norm: 0.5
     actor_reg: !!float 1e-3
     policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.ReLU)"
+  # Batched (docs/results/notes/mpe.rst, "Batched entries"): the speaker-listener entry's recipe without
+  # its task-specific parts (team critic, relaxed moves, discount 0.8): 64 worlds, one update per vector step,
+  # batches of 1024, Adam's step falling from 1e-3 to 1e-4, observations normalised, 2 x 256 critics and
+  # 2 x 128 actors, delayed actors; checked on tuning seed 100 only.
+  n_timesteps: !!float 5.12e5
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  n_envs: 64
+  train_freq: 1
+  gradient_steps: 1
+  learning_rate: lin_1e-3_1e-4
+  batch_size: 1024
+  policy_kwargs: "dict(net_arch=dict(pi=[128, 128], qf=[256, 256]), activation_fn=nn.ReLU)"
+  policy_delay: 2
   # The scalar reward (Monitor, EvalCallback's best model) follows the good agent's (minus its distance to
   # the goal; the adversary's task is the opposite), not the mean of the two.
   env_kwargs:
@@ -106,10 +120,35 @@ sb3_maddpg/SimpleSpeakerListener-v0:
 # The paper's navigation and predator-prey runs used 128 units.
 sb3_maddpg/SimpleSpread-v0:
   <<: *mpe
-  policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU)"
+  # Batched (docs/results/notes/mpe.rst, "Batched entries"): the speaker-listener entry's recipe without
+  # its task-specific parts (team critic, relaxed moves, discount 0.8): 64 worlds, one update per vector step,
+  # batches of 1024, Adam's step falling from 1e-3 to 1e-4, observations normalised, 2 x 256 critics and
+  # 2 x 128 actors, delayed actors; checked on tuning seed 100 only.
+  n_timesteps: !!float 5.12e5
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  n_envs: 64
+  train_freq: 1
+  gradient_steps: 1
+  learning_rate: lin_1e-3_1e-4
+  batch_size: 1024
+  policy_kwargs: "dict(net_arch=dict(pi=[128, 128], qf=[256, 256]), activation_fn=nn.ReLU)"
+  policy_delay: 2
 
 sb3_maddpg/SimpleAdversary-v0:
   <<: *mpe
+  # Batched (docs/results/notes/mpe.rst, "Batched entries"): the speaker-listener entry's recipe without
+  # its task-specific parts (team critic, relaxed moves, discount 0.8): 64 worlds, one update per vector step,
+  # batches of 1024, Adam's step falling from 1e-3 to 1e-4, observations normalised, 2 x 256 critics and
+  # 2 x 128 actors, delayed actors; checked on tuning seed 100 only.
+  n_timesteps: !!float 5.12e5
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  n_envs: 64
+  train_freq: 1
+  gradient_steps: 1
+  learning_rate: lin_1e-3_1e-4
+  batch_size: 1024
+  policy_kwargs: "dict(net_arch=dict(pi=[128, 128], qf=[256, 256]), activation_fn=nn.ReLU)"
+  policy_delay: 2
   # info["is_success"] at episode end (the paper's success): in the monitor files for `plot_train -y success`.
   monitor_kwargs: "dict(info_keywords=('is_success',))"
   # The scalar reward (Monitor, EvalCallback's best model) follows the good agents', the team whose success
@@ -119,7 +158,19 @@ sb3_maddpg/SimpleAdversary-v0:
 
 sb3_maddpg/SimpleTag-v0:
   <<: *mpe
-  policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.ReLU)"
+  # Batched (docs/results/notes/mpe.rst, "Batched entries"): the speaker-listener entry's recipe without
+  # its task-specific parts (team critic, relaxed moves, discount 0.8): 64 worlds, one update per vector step,
+  # batches of 1024, Adam's step falling from 1e-3 to 1e-4, observations normalised, 2 x 256 critics and
+  # 2 x 128 actors, delayed actors; checked on tuning seed 100 only.
+  n_timesteps: !!float 3.84e5
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  n_envs: 64
+  train_freq: 1
+  gradient_steps: 1
+  learning_rate: lin_1e-3_1e-4
+  batch_size: 1024
+  policy_kwargs: "dict(net_arch=dict(pi=[128, 128], qf=[256, 256]), activation_fn=nn.ReLU)"
+  policy_delay: 2
   # The scalar reward (Monitor, EvalCallback's best model) follows the predators' (+10 per touch, the
   # paper's predator-prey score), not the mean with the prey's opposite reward.
   env_kwargs:
@@ -127,6 +178,19 @@ sb3_maddpg/SimpleTag-v0:
 
 sb3_maddpg/SimpleCrypto-v0:
   <<: *mpe
+  # Batched (docs/results/notes/mpe.rst, "Batched entries"): the speaker-listener entry's recipe without
+  # its task-specific parts (team critic, relaxed moves, discount 0.8): 64 worlds, one update per vector step,
+  # batches of 1024, Adam's step falling from 1e-3 to 1e-4, observations normalised, 2 x 256 critics and
+  # 2 x 128 actors, delayed actors; checked on tuning seed 100 only.
+  n_timesteps: !!float 5.12e5
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  n_envs: 64
+  train_freq: 1
+  gradient_steps: 1
+  learning_rate: lin_1e-3_1e-4
+  batch_size: 1024
+  policy_kwargs: "dict(net_arch=dict(pi=[128, 128], qf=[256, 256]), activation_fn=nn.ReLU)"
+  policy_delay: 2
   # info["is_success"] at episode end (the paper's success): in the monitor files for `plot_train -y success`.
   monitor_kwargs: "dict(info_keywords=('is_success',))"
   # The scalar reward (Monitor, EvalCallback's best model) follows Bob's (Alice shares it), the team whose
