@@ -164,22 +164,31 @@ def _compare(base: dict[str, Any], new: dict[str, Any]) -> bool:
     return same
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def add_tree_arguments(parser: argparse.ArgumentParser) -> None:
+    """The two source trees of a before/after comparison: ``--base`` or ``--base-rev``, and ``--new``."""
     parser.add_argument("--base", type=pathlib.Path, help="the checkout before the change")
     parser.add_argument("--base-rev", help="or a commit of this repository, exported with git archive")
     parser.add_argument("--new", type=pathlib.Path, default=REPO, help="the checkout after it (default: this one)")
+    parser.add_argument("--worker", type=pathlib.Path, help=argparse.SUPPRESS)
+
+
+def trees(args: argparse.Namespace, parser: argparse.ArgumentParser) -> tuple[pathlib.Path, pathlib.Path]:
+    """The base and new trees that :func:`add_tree_arguments`' options name (a ``--base-rev`` exported)."""
+    if (args.base is None) == (args.base_rev is None):
+        parser.error("give the base as --base PATH or --base-rev REV")
+    return (args.base or _export(args.base_rev)).resolve(), args.new.resolve()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_tree_arguments(parser)
     parser.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
     parser.add_argument("--timesteps", type=int, default=1500)
-    parser.add_argument("--worker", type=pathlib.Path, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker is not None:
         _worker(args.worker.resolve(), args.cases, args.timesteps)
         return
-    if (args.base is None) == (args.base_rev is None):
-        parser.error("give the base as --base PATH or --base-rev REV")
-    base_tree = (args.base or _export(args.base_rev)).resolve()
-    new_tree = args.new.resolve()
+    base_tree, new_tree = trees(args, parser)
     start = time.perf_counter()
     base, new = _hashes(base_tree, args.cases, args.timesteps), _hashes(new_tree, args.cases, args.timesteps)
     print(f"base {base_tree}\nnew  {new_tree}\nlearn({args.timesteps}) per case, {time.perf_counter() - start:.0f} s\n")

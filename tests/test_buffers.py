@@ -215,3 +215,15 @@ def test_a_buffer_file_of_an_earlier_version_loads_without_its_current_sub_polic
     loaded, _ = read_replay_buffer(tmp_path / "buffer.pkl")
     assert "current_sub_policies" not in vars(loaded) and loaded.size() == 1
     np.testing.assert_array_equal(loaded.agent_rewards[0], [[1, 2, 3]])
+
+
+def test_saving_the_buffer_of_a_model_without_an_env_says_what_to_do(tmp_path):
+    from sb3_maddpg import MADDPG
+
+    path = tmp_path / "model.zip"
+    MADDPG("MlpPolicy", "sb3_maddpg/SimpleSpread-v0", batch_size=32, buffer_size=100).save(path)
+    model = MADDPG.load(path)
+    assert model.replay_buffer is None  # made when the model is given an env, not before
+    with pytest.raises(ValueError, match="no replay buffer to save.*without an env"):
+        model.save_replay_buffer(tmp_path / "buffer.pkl")
+    assert not list(tmp_path.glob("buffer*"))

@@ -305,6 +305,11 @@ def write_replay_buffer(buffer: ReplayBuffer, path: PathLike, num_timesteps: int
     :param path: the destination
     :param num_timesteps: the model's step count, recorded so that a buffer is matched to its model
     """
+    if buffer is None:  # a model made or loaded without an env makes its buffer when it is given one
+        raise ValueError(
+            "This model has no replay buffer to save: it was made or loaded without an env. Give it one "
+            "(model.set_env(env) and learn, or load(..., env=env)) before save_replay_buffer."
+        )
     arrays = {name for name, value in vars(buffer).items() if isinstance(value, np.ndarray)}
     try:
         attributes = {name: to_plain(value) for name, value in vars(buffer).items() if name not in arrays}
