@@ -208,6 +208,8 @@ def do_run(run: Run, options: argparse.Namespace, settings: dict, gflops: float)
     evaluation = json.loads((folder / "evaluation.json").read_text())
     result = {"algorithm": run.algo, "env_id": run.env_id, "seed": run.seed, "settings": settings}
     result.update({**times, **evaluation, "episodes": options.episodes})
+    if run.algo != "random":  # names the model where the folder is kept without it (the docs')
+        result["model_sha256"] = file_digest(model_path(folder, run.algo, run.env_id))
     write_text_atomically(folder / "result.json", json.dumps(result, indent=1))
     return result
 
@@ -233,13 +235,30 @@ class Pairing:
         return f"{self.env_id} seed {self.seed}: {team} {self.team_algo} vs others {self.other_algo}"
 
 
-def model_digests(runs: list[Run], out: pathlib.Path) -> dict[Run, str]:
-    """The SHA-256 of each finished run's final model (of the runs given)."""
-    return {
-        run: file_digest(model_path(run.folder(out), run.algo, run.env_id))
-        for run in runs
-        if (run.folder(out) / "result.json").exists()
-    }
+def model_digests(runs: list[Run], out: pathlib.Path) -> dict[Run, str | None]:
+    """The SHA-256 of each finished run's final model (of the runs given): of the file, kept in the run's
+    ``result.json`` too, so that a run folder copied without its model (the docs keep no models) still
+    names it; ``None`` where neither is there."""
+    digests = {}
+    for run in runs:
+        result_path = run.folder(out) / "result.json"
+        if not result_path.exists():
+            continue
+        result = json.loads(result_path.read_text())
+        model = model_path(run.folder(out), run.algo, run.env_id)
+        if model.exists() and result.get("model_sha256") is None:
+            result["model_sha256"] = file_digest(model)
+            write_text_atomically(result_path, json.dumps(result, indent=1))
+        digests[run] = result.get("model_sha256")
+    return digests
+
+
+def models_present(pairing: Pairing, out: pathlib.Path) -> bool:
+    """Whether both runs of a pairing have their model files here (a copied run folder may not)."""
+    return all(
+        model_path(Run(algo, pairing.env_id, pairing.seed).folder(out), algo, pairing.env_id).exists()
+        for algo in (pairing.team_algo, pairing.other_algo)
+    )
 
 
 def crossplay_grid(runs: list[Run], out: pathlib.Path) -> tuple[list[Pairing], dict[Run, str]]:
@@ -420,11 +439,19 @@ def main(argv: list[str] | None = None) -> int:
     failed_pairings = []
     if pairings:
         pending_pairings = [p for p in pairings if not pairing_done(p, options.out, digests, settings)]
+        modelless = [p for p in pending_pairings if not models_present(p, options.out)]
+        pending_pairings = [p for p in pending_pairings if p not in modelless]
         print(
-            f"{len(pairings) - len(pending_pairings)} of {len(pairings)} cross-play pairings finished before; "
-            f"{len(pending_pairings)} to evaluate",
+            f"{len(pairings) - len(pending_pairings) - len(modelless)} of {len(pairings)} cross-play pairings "
+            f"finished before; {len(pending_pairings)} to evaluate",
             flush=True,
         )
+        if modelless:
+            print(
+                f"{len(modelless)} pairings need models that are not under {options.out} (run folders copied "
+                f"without them), e.g. {modelless[0]}: delete those runs' folders to train them again",
+                flush=True,
+            )
         failed_pairings = run_crossplay(pending_pairings, options)
         write_crossplay_table(options.out, pairings, settings, digests)
     if failed:

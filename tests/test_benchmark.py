@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import pathlib
+import shutil
 import subprocess
 import sys
 
@@ -29,13 +30,14 @@ import results_pages  # noqa: E402
 
 ENV_ID = "sb3_maddpg/SimpleSpread-v0"
 SMOKE = ["--algos", "maddpg", "iddpg", "--envs", ENV_ID, "--seeds", "0", "1", "-n", "200", "--episodes", "5"]
-SMOKE += ["--params", "learning_starts:100", "--curve-points", "4", "--jobs", "1", "--matmul-blocks", "2"]
+# One env: the MPE entries step 64 batched worlds, which would round the smoke budgets up to whole vector steps.
+SMOKE += ["--params", "learning_starts:100", "n_envs:1", "--curve-points", "4", "--jobs", "1", "--matmul-blocks", "2"]
 
 
 #: Keep-away with normalised observations (its entry has none), so that each run has statistics of its own.
 COMPETITIVE_ID = "sb3_maddpg/SimplePush-v0"
 CROSSPLAY_SMOKE = ["--algos", "maddpg", "iddpg", "--envs", COMPETITIVE_ID, "--seeds", "0", "1", "-n", "300"]
-CROSSPLAY_SMOKE += ["--episodes", "4", "--params", "learning_starts:100", 'normalize:"dict(norm_obs=True)"']
+CROSSPLAY_SMOKE += ["--episodes", "4", "--params", "learning_starts:100", "n_envs:1", 'normalize:"dict(norm_obs=True)"']
 CROSSPLAY_SMOKE += ["--curve-points", "4", "--jobs", "1", "--matmul-blocks", "2", "--no-random"]
 
 
@@ -248,6 +250,24 @@ def test_a_second_invocation_skips_the_finished_pairings(crossplay_smoke, capsys
     printed = capsys.readouterr().out
     assert "8 of 8 cross-play pairings finished before; 0 to evaluate" in printed and "[crossplay" not in printed
     assert {path: path.stat().st_mtime_ns for path in files} == stamps
+
+
+def test_run_folders_kept_without_their_models_need_no_models(crossplay_smoke, tmp_path, capsys):
+    """The docs keep the runs' results and pairings, not the models: the same command on such a copy finds every
+    run and pairing finished (each result.json names its model), and says which pairings it cannot evaluate."""
+    out, _ = crossplay_smoke
+    copy = tmp_path / "docs-copy"
+    shutil.copytree(out, copy, ignore=shutil.ignore_patterns("logs"))
+    results = sorted(copy.glob("runs/*/*/seed*/result.json"))
+    trained = [path for path in results if "/random/" not in str(path)]
+    assert trained and all(json.loads(path.read_text())["model_sha256"] for path in trained)
+    assert benchmark.main([*CROSSPLAY_SMOKE, "--out", str(copy)]) == 0
+    assert "8 of 8 cross-play pairings finished before; 0 to evaluate" in capsys.readouterr().out
+    (copy / "crossplay" / "sb3_maddpg-SimplePush-v0" / "seed1" / "maddpg-vs-iddpg.json").unlink()
+    assert benchmark.main([*CROSSPLAY_SMOKE, "--out", str(copy)]) == 0
+    printed = capsys.readouterr().out
+    assert "7 of 8 cross-play pairings finished before; 0 to evaluate" in printed
+    assert "1 pairings need models that are not under" in printed and "delete those runs' folders" in printed
 
 
 @pytest.mark.slow  # evaluates two pairings again in a process: about 15 s
