@@ -40,9 +40,10 @@ SHRUNK_OPTIONS = {
     "--n-trials": 2,
     "--n-evaluations": 2,
     "--eval-episodes": 5,
-    "--eval-freq": 500,
-    "--save-freq": 500,
-    "--load-checkpoint": 500,
+    # Multiples of 64: the MPE entries step 64 batched worlds, so checkpoints fall on whole vector steps.
+    "--eval-freq": 512,
+    "--save-freq": 512,
+    "--load-checkpoint": 512,
     "--max-total-trials": 2,
 }
 #: The most env steps a ``learn`` call of a documentation block trains.
@@ -152,7 +153,7 @@ def test_budgets_are_shrunk_only_where_they_are_larger():
     )
     assert shrink_budgets("sb3-maddpg enjoy -n 100 --exp-id 1") == "sb3-maddpg enjoy --no-render -n 100 --exp-id 1"
     assert shrink_budgets("sb3-maddpg enjoy --no-render -n 5") == "sb3-maddpg enjoy --no-render -n 5"
-    assert shrink_budgets("a --eval-freq=10000 --max-total-trials 100") == "a --eval-freq 500 --max-total-trials 2"
+    assert shrink_budgets("a --eval-freq=10000 --max-total-trials 100") == "a --eval-freq 512 --max-total-trials 2"
     continued = "sb3-maddpg train --env E \\\n    --preset paper"
     assert shrink_budgets(continued) == "sb3-maddpg train -n 1000 --env E      --preset paper"
 

@@ -80,8 +80,9 @@ def test_zoo_knows_matd3():
 def test_yaml_mirrors_maddpgs_with_matd3s_defaults_left_out():
     matd3, maddpg = (yaml.safe_load(registration.hyperparams_file(algo).read_text()) for algo in ("matd3", "maddpg"))
     assert set(matd3) == set(maddpg)
+    delayed = [entry for entry in maddpg.values() if "policy_delay" in entry]  # the batched MPE entries
+    assert len(delayed) == 6 and all(entry.pop("policy_delay") == MATD3_DEFAULTS["policy_delay"] for entry in delayed)
     listener = maddpg["sb3_maddpg/SimpleSpeakerListener-v0"]
-    assert listener.pop("policy_delay") == MATD3_DEFAULTS["policy_delay"]
     assert "n_critics" not in listener["policy_kwargs"]  # MADDPG's entry: one critic; MATD3's: its twins
     assert matd3 == maddpg
 

@@ -14,7 +14,10 @@ from sb3_maddpg.zoo import cli
 
 ENV = "sb3_maddpg/SimpleSpread-v0"
 DASHED = "sb3_maddpg-SimpleSpread-v0"
-TINY = ["learning_starts:30", "batch_size:16", "buffer_size:1000", "policy_kwargs:'dict(net_arch=[16])'"]
+# One env and an update every 4 steps (the entry steps 64 batched worlds with an update per vector step), its
+# falling learning rate kept: the budgets below are whole rollouts of that shape.
+TINY = ["n_envs:1", "train_freq:4", "learning_starts:30", "batch_size:16", "buffer_size:1000"]
+TINY += ["policy_kwargs:'dict(net_arch=[16])'"]
 DATA = pathlib.Path(__file__).parent / "data"
 
 
@@ -64,7 +67,7 @@ def test_resume_continues_a_crashed_run_to_the_same_budget_and_bits(tmp_path):
 
 def test_a_crashed_run_on_batched_envs_resumes_to_the_same_bits(tmp_path):
     """``n_envs: 4``: the CLI steps a BatchedVecEnv of 4 worlds (one Monitor file), its state in the checkpoints."""
-    common = ["-n", 160, "--save-freq", 48, "-params", "n_envs:4", *TINY]
+    common = ["-n", 160, "--save-freq", 48, "-params", *TINY, "n_envs:4"]
     train(tmp_path / "uninterrupted", *common)
     with pytest.raises(Crash):
         train(tmp_path / "crashed", *common, "callback:'test_resume_cli.CrashPast110'")

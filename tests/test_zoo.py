@@ -494,8 +494,7 @@ def _manager(tmp_path, env_id, **kwargs):
 def test_zoo_noise_keys_give_noise_shaped_per_agent(tmp_path, noise_type):
     registration.register()
     hyperparams = {"noise_type": noise_type, "noise_std": 0.3, "learning_starts": 20, "buffer_size": 200}
-    # rl-zoo3's own manager reads no "lin_<start>_<end>" rates (sb3-maddpg's does): a constant one here.
-    hyperparams.update(batch_size=32, n_envs=1, learning_rate=1e-3)
+    hyperparams.update(batch_size=32, n_envs=1)  # one env: noise of (1, n_agents, act_dim) rows
     model, saved = _manager(tmp_path, ENV, hyperparams=hyperparams).setup_experiment()
     shape = model.action_space.shape  # (3 agents, 5)
     assert model.action_noise().shape == shape and np.all(model.action_noise._sigma == np.float32(0.3))
@@ -545,3 +544,13 @@ def test_yaml_callback_entry_evaluates_by_env_id(tmp_path):
     zoo("train", "--env", SPEAKER, "-f", tmp_path / "logs", "--conf-file", conf, "--eval-freq", -1, "--seed", 0)
     log = np.load(tmp_path / "evals" / "evaluations.npz")
     assert list(log["timesteps"]) == [0, 30, 60] and log["target_touched"].shape == (3, 1)
+
+
+def test_rl_zoo3s_own_manager_reads_the_packaged_learning_rate_schedules(tmp_path):
+    """rl-zoo3 splits "lin_<start>" once; after register() its own ExperimentManager passes this package's
+    "lin_<start>_<end>" on to the algorithm, which reads it (the speaker-listener entry's 1e-3 to 1e-4)."""
+    registration.register()
+    hyperparams = {"n_envs": 1, "learning_starts": 20, "buffer_size": 200, "batch_size": 32}
+    model, saved = _manager(tmp_path, "sb3_maddpg/SimpleSpeakerListener-v0", hyperparams=hyperparams).setup_experiment()
+    assert saved["learning_rate"] == "lin_1e-3_1e-4"
+    assert model.lr_schedule(1.0) == pytest.approx(1e-3) and model.lr_schedule(0.0) == pytest.approx(1e-4)

@@ -6,7 +6,8 @@
   rl-zoo3's functions from your own code;
 - :mod:`sb3_maddpg.zoo.samplers`: the Optuna search space of MADDPG and IDDPG;
 - :mod:`sb3_maddpg.zoo.presets`: the MADDPG paper's settings as Python dicts (no rl-zoo3 needed);
-- :mod:`sb3_maddpg.zoo.batched_envs`: rl-zoo3's experiment manager building batched envs (``n_envs > 1``).
+- :mod:`sb3_maddpg.zoo.patches`: rl-zoo3's experiment manager building batched envs (``n_envs > 1``) and
+  passing this package's ``lin_<start>_<end>`` learning rates on.
 
 Importing this package imports neither rl-zoo3 nor the algorithms.
 """

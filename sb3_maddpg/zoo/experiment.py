@@ -9,8 +9,6 @@
 - ``-i model.zip`` loads the replay buffer saved with that model (a checkpoint's own, or
   ``replay_buffer.pkl`` when it was saved at the same step), never another, and goes on counting
   steps from the model's, so ``learning_starts`` is not repeated (``-n`` more steps, as rl-zoo3);
-- ``learning_rate: lin_<start>_<end>`` (linear from start to end) works for this package's
-  algorithms, besides rl-zoo3's ``lin_<start>`` (down to 0);
 - ``normalize``: the ``VecNormalize`` statistics are saved as plain data too (``vecnormalize.json``
   beside rl-zoo3's ``vecnormalize.pkl``, :mod:`~sb3_maddpg.common.persistence.normalization`), which
   ``sb3-maddpg enjoy``, ``record_video`` and ``train -i`` read without unpickling.
@@ -55,15 +53,6 @@ class ExperimentManager(exp_manager.ExperimentManager):
     def __init__(self, *args: Any, resume_from: str | pathlib.Path | None = None, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self.resume_from = resume_from
-
-    def _preprocess_schedules(self, hyperparams: dict[str, Any]) -> dict[str, Any]:
-        """rl-zoo3's schedules, except that this package's algorithms also read ``"lin_<start>_<end>"``
-        learning rates (:func:`~sb3_maddpg.common.schedules.make_schedule`), which rl-zoo3 cannot split."""
-        rate = hyperparams.get("learning_rate")
-        if self.algo in ZOO_ALGOS and isinstance(rate, str) and rate.count("_") > 1:
-            others = {key: value for key, value in hyperparams.items() if key != "learning_rate"}
-            return {**super()._preprocess_schedules(others), "learning_rate": rate}
-        return super()._preprocess_schedules(hyperparams)
 
     def create_envs(self, n_envs: int, eval_env: bool = False, no_log: bool = False) -> VecEnv:
         """rl-zoo3's envs, the eval env with the YAML's ``env_kwargs`` as the training env's (``reward_team``);

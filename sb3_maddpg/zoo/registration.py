@@ -38,7 +38,7 @@ from sb3_maddpg.maddpg import MADDPG
 from sb3_maddpg.maddpg.policies import MADDPGPolicy
 from sb3_maddpg.matd3 import MATD3
 from sb3_maddpg.zoo import samplers
-from sb3_maddpg.zoo.batched_envs import use_batched_envs_in_rl_zoo3
+from sb3_maddpg.zoo.patches import read_package_schedules_in_rl_zoo3, use_batched_envs_in_rl_zoo3
 
 #: ``--algo`` name -> algorithm class
 ZOO_ALGOS: dict[str, type[MADDPG]] = {"maddpg": MADDPG, "iddpg": IDDPG, "matd3": MATD3}
@@ -198,6 +198,7 @@ def register(playback: bool = False) -> None:
     converters_table.update(maddpg=samplers.convert_maddpg_params, iddpg=samplers.convert_iddpg_params)
     converters_table["matd3"] = samplers.convert_maddpg_params
     use_batched_envs_in_rl_zoo3()  # YAML n_envs: 16 gets one batched VecEnv where the id has one
+    read_package_schedules_in_rl_zoo3(ZOO_ALGOS)  # learning_rate: lin_1e-3_1e-4
     names = yaml_namespace()
     vars(rl_zoo3.exp_manager).update(names, EvalCallback=zoo_eval_callback)
     vars(rl_zoo3.utils).update(names)

@@ -8,11 +8,10 @@ and padded observations do; float observations mostly do not).
 
 Reading checks the file against itself before any array is unpacked: the counters (``pos``,
 ``full``, ``buffer_size``, ``n_envs``) are integers and booleans in range, and each member's
-``.npy`` header (its dtype and shape) matches the array a buffer of the file's class, spaces and
-options holds, with as many rows as the counters say. A buffer of that class built for one
-transition tells which arrays there are and their dtypes and trailing shapes, so an array a
-subclass adds is covered without a line here. Then the values are checked: floats finite,
-sub-policy indices in range.
+``.npy`` header matches the array a buffer of the file's class, spaces and options holds (a buffer
+of that class built for one transition tells the arrays, dtypes and trailing shapes, so an array a
+subclass adds is covered too), with as many rows as the counters say. Then the values: floats
+finite, sub-policy indices in range.
 """
 
 from __future__ import annotations
@@ -294,12 +293,8 @@ def read_buffer_file(file: Any, source: str) -> tuple[ReplayBuffer, dict[str, An
 
 # -- writing and reading a model's buffer --------------------------------------------------------------
 def write_replay_buffer(buffer: ReplayBuffer, path: PathLike, num_timesteps: int | None = None) -> None:
-    """Save a replay buffer as NumPy arrays (a ``.npz`` of its filled rows, see
-    this module) and plain metadata, atomically.
-
-    SB3's path convention is kept (``.pkl`` is added when the path has none) so that SB3's and
-    rl-zoo3's file names still work; the content is a ``.npz`` archive, which
-    :func:`read_replay_buffer` loads with ``allow_pickle=False``.
+    """Save a replay buffer as a ``.npz`` of its filled rows (see this module) and plain metadata, atomically,
+    under SB3's path convention (``.pkl`` added when the path has none), so SB3's and rl-zoo3's file names work.
 
     :param buffer: the buffer
     :param path: the destination
@@ -352,9 +347,8 @@ def read_replay_buffer(
 ) -> tuple[ReplayBuffer, dict[str, Any]]:
     """Load a replay buffer written by :func:`write_replay_buffer`, running no code from the file.
 
-    A ``.npz`` buffer is checked against its own metadata before any array is unpacked
-    (:func:`read_buffer_file`). A pickled buffer (SB3's format, and
-    sb3-maddpg's before this one) is unpickled only with the opt-in.
+    A ``.npz`` buffer is checked against its own metadata before any array is unpacked (:func:`read_buffer_file`);
+    a pickled buffer (SB3's format, and sb3-maddpg's before this one) is unpickled only with the opt-in.
 
     :return: the buffer and its metadata (empty for a pickled buffer)
     :raises PickleRequiredError: for a pickled buffer without the opt-in

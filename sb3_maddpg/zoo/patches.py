@@ -1,14 +1,21 @@
-"""rl-zoo3's experiment manager on batched envs: the YAML's ``n_envs: 16`` gets one
-:class:`~sb3_maddpg.common.vec_env.BatchedVecEnv` where the env id has a batched form.
+"""What rl-zoo3's experiment manager does differently for this package, where rl-zoo3 has no hook for it.
 
-rl-zoo3 has no hook for the VecEnv it builds, so :func:`use_batched_envs_in_rl_zoo3` patches
-``ExperimentManager.create_envs`` (:func:`~sb3_maddpg.zoo.registration.register` calls it).
+- :func:`use_batched_envs_in_rl_zoo3`: the YAML's ``n_envs: 16`` gets one
+  :class:`~sb3_maddpg.common.vec_env.BatchedVecEnv` where the env id has a batched form
+  (``ExperimentManager.create_envs``);
+- :func:`read_package_schedules_in_rl_zoo3`: ``learning_rate: lin_1e-3_1e-4`` (from 1e-3 to 1e-4,
+  :func:`~sb3_maddpg.common.schedules.make_schedule`) reaches this package's algorithms, which read it,
+  where rl-zoo3 splits a schedule string once (``lin_<start>``: down to 0) and fails on more
+  (``ExperimentManager._preprocess_schedules``).
+
+:func:`~sb3_maddpg.zoo.registration.register` applies both, so rl-zoo3's own ``train()`` and
+``ExperimentManager`` read the packaged YAML entries as ``sb3-maddpg train`` does.
 """
 
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from typing import Any
 
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
@@ -65,3 +72,29 @@ def use_batched_envs_in_rl_zoo3() -> None:
 
     create_envs.batched_envs = True  # type: ignore[attr-defined]
     manager.create_envs = create_envs
+
+
+def read_package_schedules_in_rl_zoo3(algos: Collection[str]) -> None:
+    """Pass ``learning_rate: lin_<start>_<end>[_<fraction>]`` of the ``algos`` through rl-zoo3's schedule parsing
+    unchanged (the algorithm reads it); every other schedule as rl-zoo3 reads it. Idempotent.
+
+    :param algos: rl-zoo3 names of the algorithms that read such strings themselves
+    """
+    import rl_zoo3.exp_manager as exp_manager
+
+    manager = exp_manager.ExperimentManager
+    if getattr(manager._preprocess_schedules, "package_schedules", False):
+        return
+    original = manager._preprocess_schedules  # a static method of rl-zoo3's; this one reads the manager's algo
+    package_algos = frozenset(algos)
+
+    @functools.wraps(original)
+    def preprocess_schedules(self: Any, hyperparams: dict[str, Any]) -> dict[str, Any]:
+        rate = hyperparams.get("learning_rate")
+        if self.algo in package_algos and isinstance(rate, str) and rate.count("_") > 1:
+            others = {key: value for key, value in hyperparams.items() if key != "learning_rate"}
+            return {**original(others), "learning_rate": rate}
+        return original(hyperparams)
+
+    preprocess_schedules.package_schedules = True  # type: ignore[attr-defined]
+    manager._preprocess_schedules = preprocess_schedules
