@@ -21,7 +21,7 @@ teams) gets its mean and IQM, but no probability of improvement or profile. The 
 run: its mean and IQM are that run's value, without an interval.
 
 From ``crossplay.csv`` (beside the table, or ``--crossplay``), per competitive task and role (``role``:
-the cross-play team, e.g. ``adversary``, or ``other``: the other agents), over the seeds:
+the cross-play team, e.g. ``adversary``, or ``other``: the other agents), over the training seeds:
 
 - the MADDPG paper's Figure 5 score of each algorithm (per seed, the role's return in each pairing
   rescaled to [0, 1] between the role's worst and best pairing, averaged over the opponents faced):

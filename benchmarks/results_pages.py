@@ -376,8 +376,8 @@ def readme_text(data: Data) -> str:
         lines.append(f"| {task} | {heading(metric)} | {' | '.join(cells)} | {paper} |")
     lines += [
         "",
-        "The interquartile mean over the seeds [95 % stratified-bootstrap interval] of the final models on the",
-        f"held-out episodes, written by `benchmarks/results_pages.py` from `{SUMMARY.as_posix()}`.",
+        "The interquartile mean over the training seeds [95 % stratified-bootstrap interval] of the final models",
+        f"on the held-out episodes, written by `benchmarks/results_pages.py` from `{SUMMARY.as_posix()}`.",
         "",
     ]
     return "\n".join(lines)
